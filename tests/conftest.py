@@ -1,12 +1,22 @@
 """Shared fixtures."""
 
+import os
 from pathlib import Path
 
-import numpy as np
-import pytest
+# one BLAS thread per test process, as the CLI runs (ofpcomp/cli/_app.py sets the same before
+# numpy loads): under xdist's two workers on two cores OpenBLAS's own threads spin against each
+# other, and the README cell session took 44 s of CPU in a test against 9 s from the shell
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from ofpcomp.model import Geometry
-from ofpcomp.model import load_robot
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from threadpoolctl import threadpool_limits  # noqa: E402
+
+from ofpcomp.model import Geometry  # noqa: E402
+from ofpcomp.model import load_robot  # noqa: E402
+
+#: held for the whole session (numpy may have loaded OpenBLAS before this file, through a plugin)
+_ONE_BLAS_THREAD = threadpool_limits(limits=1, user_api="blas")
 
 ROOT = Path(__file__).resolve().parents[1]
 #: the public sample data held by the repository (each folder has its SOURCES.md and licences)

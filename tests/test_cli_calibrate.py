@@ -45,7 +45,8 @@ def test_calibrate_end_to_end_with_report(sim, tmp_path, capsys):
     out = tmp_path / "cal.json"
     rep = tmp_path / "rep"
     code, text, err = run(["calibrate", sim / "measurements_cal.csv", "-o", out, "--validate",
-                           sim / "measurements_val.csv", "--method", "lm", "--report", rep], capsys)
+                           sim / "measurements_val.csv", "--method", "lm", "--report", rep,
+                           "--model", "geometric"], capsys)
     assert code == 0, err
     assert err == ""
     assert "fixed: dd3: moves the points like -1 dd2; dalpha6: no effect" in text
@@ -73,7 +74,8 @@ def test_calibrate_end_to_end_with_report(sim, tmp_path, capsys):
     # same inputs, same bytes
     out2 = tmp_path / "cal2.json"
     run(["calibrate", sim / "measurements_cal.csv", "-o", out2, "--validate",
-         sim / "measurements_val.csv", "--method", "lm", "--report", tmp_path / "rep2"], capsys)
+         sim / "measurements_val.csv", "--method", "lm", "--report", tmp_path / "rep2",
+         "--model", "geometric"], capsys)
     assert out2.read_bytes() == out.read_bytes()
     for name in names:
         assert (tmp_path / "rep2" / name).read_bytes() == (rep / name).read_bytes(), name
@@ -91,7 +93,7 @@ def test_tracker_frame_reflectors_and_repeats(tmp_path, capsys):
     out = tmp_path / "cal.json"
     code, text, err = run(["calibrate", d / "measurements_cal.csv", "-o", out, "--fit-frame",
                            "--fit-target", "--method", "lmde", "--max-iter", "20", "--validate",
-                           d / "measurements_val.csv", "--quiet"], capsys)
+                           d / "measurements_val.csv", "--model", "geometric", "--quiet"], capsys)
     assert code == 0, err
     assert "(repeat scatter)" in text
     assert "target[A]_z" in text  # reflector ids print as text, not as console markup

@@ -101,7 +101,7 @@ def test_calibrate_says_a_budget_stop_did_not_converge(tmp_path, capsys):
     out = tmp_path / "cal.json"
     with pytest.raises(SystemExit) as ei:
         main(["calibrate", str(d / "measurements_cal.csv"), "-o", str(out), "--method", "lm",
-              "--max-iter", "2", "-q"])
+              "--max-iter", "2", "--model", "geometric", "-q"])
     text = capsys.readouterr().out
     assert ei.value.code == 0  # not an input error: the best parameters found are written
     last = text.strip().splitlines()[-1]
@@ -109,5 +109,5 @@ def test_calibrate_says_a_budget_stop_did_not_converge(tmp_path, capsys):
     assert json.loads(out.read_text())["fit"]["status"] == "budget"
     with pytest.raises(SystemExit) as ei:
         main(["calibrate", str(d / "measurements_cal.csv"), "-o", str(out), "--method", "lm",
-              "-q"])
+              "--model", "geometric", "-q"])
     assert ei.value.code == 0 and "did not converge" not in capsys.readouterr().out

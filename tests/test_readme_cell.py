@@ -51,7 +51,7 @@ def test_readme_cell_session_runs(cell_dir, capsys):
 def test_old_session_without_measured_frames_is_refused(cell_dir, capsys):
     sim, cal, comp = _session()[:3]
     sim = [a for a in sim if a not in ("--datum-points", "6", "--tool-file")]
-    assert _run(sim) == 0 and _run(cal + ["--quiet", "--method", "lm"]) == 0
+    assert _run(sim) == 0 and _run(cal + ["--quiet", "--method", "lm", "--model", "geometric"]) == 0
     capsys.readouterr()
     old = comp[:comp.index("--uframe-points")]
     assert _run(old + ["--quiet"]) == 2
@@ -65,7 +65,7 @@ def test_old_session_without_measured_frames_is_refused(cell_dir, capsys):
 
 def test_batch_takes_the_measured_frames(cell_dir, capsys):
     sim, cal = _session()[:2]
-    assert _run(sim) == 0 and _run(cal + ["--quiet", "--method", "lm"]) == 0
+    assert _run(sim) == 0 and _run(cal + ["--quiet", "--method", "lm", "--model", "geometric"]) == 0
     args = ["batch", "paths/rotor37_pressure.apt", "--calibration", "cal.json", "--quiet"]
     assert _run(args + ["--out", "old"]) == 2
     assert "--uframe-points" in capsys.readouterr().err and not (cell_dir / "old").exists()

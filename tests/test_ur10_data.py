@@ -104,7 +104,7 @@ def test_cv_prints_a_summary_and_the_table_only_with_verbose(subset, tmp_path, c
                         "ipa-ur10", "--robot", "ur10"], capsys)
     assert code == 0, err
     base = ["calibrate", tmp_path / "m.csv", "-o", tmp_path / "c.json", "--fit-frame",
-            "--fit-target", "--target-mm", "0,0,109", "--cv", "3", "-q"]
+            "--fit-target", "--target-mm", "0,0,109", "--cv", "3", "--model", "geometric", "-q"]
     code, out, err = run(base, capsys)
     assert code == 0, err
     assert f"{N_ROWS} configurations: held out RMS per configuration median" in out
@@ -130,7 +130,7 @@ def test_preset_puts_rows_in_time_order_and_blocked_cv_runs(subset, tmp_path, ca
                       ("time", "3-fold by time (contiguous stretches in file order)")):
         code, out, err = run(["calibrate", tmp_path / "m.csv", "-o", tmp_path / "c.json",
                               "--fit-frame", "--fit-target", "--target-mm", "0,0,109", "--cv", "3",
-                              "--cv-by", by, "-q"], capsys)
+                              "--cv-by", by, "--model", "geometric", "-q"], capsys)
         assert code == 0, err
         assert f"cross-validation, {words}" in out
         held = float(out.split("held out RMS ")[1].split(" mm")[0])
