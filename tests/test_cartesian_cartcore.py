@@ -146,6 +146,94 @@ def test_refusals_name_window_limits_and_reach():
     assert other.ok.all() and np.abs(other.joints_deg - J[1]).max() > 1.0
 
 
+def _frames():
+    """(base_T_user, flange_T_tcp) of a tilted user frame and a 200 mm tool."""
+    from ofpcomp.base import xyzwpr_to_matrix
+    return (xyzwpr_to_matrix(np.array([800.0, -150.0, 300.0, 3.0, -2.0, 25.0]), degrees=True),
+            xyzwpr_to_matrix(np.array([10.0, 5.0, 200.0, 0.0, 15.0, 0.0]), degrees=True))
+
+
+@pytest.mark.parametrize("name", [c[0] for c in CASES])
+@pytest.mark.parametrize("refine_all", [False, True])
+def test_float32_joints_are_the_ik_of_the_float32_poses(monkeypatch, name, refine_all):
+    """The float32 read-back joints by one Newton step from the joints of the poses read
+    (:func:`float32_joints`) against the controller's full IK of the float32 poses in the
+    written configuration (closed form, polish, turns), on random poses of every bundled arm;
+    joint rows pass as read. ``refine_all``: every row takes the refinement fallback."""
+    import ofpcomp.compensation._cartesian as cart
+    from ofpcomp.base import invert
+    from ofpcomp.compensation import float32_joints, flange_poses, float32_poses, program_positions
+    from ofpcomp.post import ReadProgram
+    if refine_all:
+        monkeypatch.setattr(cart, "FLOAT32_STEP_TOL_MM", 0.0)
+    robot = load_robot(name)
+    q = _random(robot, 200, 7)
+    J = np.rad2deg(robot.to_controller(q))
+    base_T_user, flange_T_tcp = _frames()
+    T = invert(base_T_user)[None] @ fk(robot, q) @ flange_T_tcp[None]
+    n = len(q)
+    cart_rows = np.arange(n) % 10 != 3   # every tenth point a joint target
+    W = _windows(J, "all")  # random poses: every turn written (no path to follow)
+    b = branch_index(robot, q)
+    read = ReadProgram(
+        fmt="test", name="t", joints_deg=np.where(cart_rows[:, None], np.nan, J),
+        speed=np.ones(n), speed_unit=np.full(n, "mm/s"), fine=np.zeros(n, bool),
+        motion=np.full(n, "LIN"), source_file=np.zeros(n, int), source_line=np.arange(n) + 1,
+        files=[], cartesian=cart_rows, user_T_tcp=np.where(cart_rows[:, None, None], T, np.nan),
+        branch=np.where(cart_rows, b, -1), joint_window_deg=W)
+    got_J, res = program_positions(robot, read, base_T_user, flange_T_tcp)
+    assert res.ok.all(), res.refused()
+    J32 = float32_joints(robot, read, base_T_user, flange_T_tcp, got_J, res)
+    rows = np.flatnonzero(cart_rows)
+    full = ik_config(robot, flange_poses(T, rows, base_T_user, flange_T_tcp, float32_poses),
+                     b[rows], W[rows])
+    assert full.ok.all(), full.refused()
+    assert np.abs(J32[rows] - full.joints_deg).max() < 1e-10          # deg
+    tcp = lambda Jd: fk(robot, robot.from_controller(np.deg2rad(Jd)))[:, :3, 3]
+    assert np.abs(tcp(J32[rows]) - tcp(full.joints_deg)).max() < 1e-10  # mm
+    assert np.array_equal(J32[~cart_rows], J[~cart_rows])
+    moved = np.abs(J32[rows] - got_J[rows]).max(axis=1)
+    assert (moved > 1e-8).mean() > 0.9  # the float32 poses are other poses: a real step
+
+
+def test_float32_poses_are_the_nearest_rotation():
+    """Newton-Schulz's polar factor against the SVD's ``U @ Vt`` of the float32 rotation."""
+    from scipy.spatial.transform import Rotation
+    from ofpcomp.compensation import float32_poses
+    T = np.tile(np.eye(4), (500, 1, 1))
+    T[:, :3, :3] = Rotation.random(500, random_state=3).as_matrix()
+    T[:, :3, 3] = np.random.default_rng(2).uniform(-2000.0, 2000.0, (500, 3))
+    got = float32_poses(T)
+    X = T.astype(np.float32).astype(np.float64)
+    U, _, Vt = np.linalg.svd(X[:, :3, :3])
+    assert np.abs(got[:, :3, :3] - U @ Vt).max() < 2e-14
+    assert np.abs(np.swapaxes(got[:, :3, :3], 1, 2) @ got[:, :3, :3] - np.eye(3)).max() < 2e-15
+    assert np.array_equal(got[:, :3, 3], X[:, :3, 3]) and np.array_equal(got[:, 3], T[:, 3])
+    assert np.abs(got[:, :3, :3] - T[:, :3, :3]).max() > 1e-9  # rounded, not the input
+
+
+def test_polish_refines_only_the_rows_off_the_tolerance():
+    """``_polish`` leaves solutions already within its tolerance as they are and refines the
+    others as refining every row does (the closed forms' solutions of the bundled path meet
+    the tolerance: the forward pass decides, not a step)."""
+    import ofpcomp.model._ik_config as ikc
+    from ofpcomp.model import refine
+    robot = load_robot("kuka_kr120r2500pro")
+    q = _random(robot, 60, 9)
+    T = fk(robot, q) @ np.linalg.inv(robot.flange)  # DH frame-6 poses, as ik_config has them
+    b = branch_index(robot, q)
+    q0 = q.copy()
+    q0[::3] += 1e-7   # a third off the pose
+    got = q0.copy()
+    ikc._polish(robot, T, b, got, np.ones(len(q), bool))
+    ref = refine(robot, T @ robot.flange, q0, None, tol_mm=1e-12, tol_rad=1e-14, max_iter=3).q
+    e = ikc.pose_error(T @ robot.flange, fk(robot, q0))
+    done = (np.linalg.norm(e[:, :3], axis=1) <= 1e-12) & (np.linalg.norm(e[:, 3:], axis=1) <= 1e-14)
+    assert done[1::3].mean() > 0.5 and not done[::3].any()
+    assert np.array_equal(got[done], q0[done]) and np.array_equal(ref[done], q0[done])
+    assert np.abs(got - ref).max() < 1e-13 and np.abs(got[::3] - q[::3]).max() < 1e-10
+
+
 # ---- item 2: the Cartesian targets of a compensation job --------------------------------------
 
 def _windows_of(robot_name, J):

@@ -13,6 +13,8 @@ __getattr__, __dir__, __all__ = exports(__name__, {
     "DEFAULT_POSITIONS": "_pipeline",
     "SPEED_TOLERANCE": "_cartesian",
     "float32_poses": "_cartesian",
+    "float32_joints": "_cartesian",
+    "flange_poses": "_cartesian",
     "program_frames": "_cartesian",
     "program_positions": "_cartesian",
     "prove_cartesian": "_cartesian",

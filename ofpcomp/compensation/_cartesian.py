@@ -39,7 +39,7 @@ import numpy as np
 from ofpcomp.base import InputError, SafetyError, chunks, invert
 from ofpcomp.compensation._deviation import Deviation, deviation
 from ofpcomp.compensation._limits import SPEED_UNITS_MM_S, WHOLE_SPEED_UNITS
-from ofpcomp.model import Chain, branch_index, ik_config
+from ofpcomp.model import Chain, branch_index, ik_config, pose_error, refine
 
 #: mm: theoretical segments shorter than this keep the feed as programmed speed (module docstring)
 MIN_SEGMENT_MM = 0.01
@@ -212,14 +212,13 @@ def program_frames(read, base_T_user: np.ndarray, flange_T_tcp: np.ndarray):
 
 
 def program_positions(robot, read, base_T_user: np.ndarray, flange_T_tcp: np.ndarray,
-                      user_T_tcp: np.ndarray | None = None, poses=None):
+                      user_T_tcp: np.ndarray | None = None):
     """Controller joints (n, 6) deg of every point of a read program: joint targets as read,
     Cartesian targets through the controller's nominal IK of their configuration
     (:func:`ofpcomp.model.ik_config`) in the frames given (:func:`program_frames` picks them).
 
-    ``user_T_tcp`` (n, 4, 4) replaces the poses read; ``poses`` (optional) turns each chunk of
-    them (m, 4, 4) into the poses used (:func:`float32_poses`: as 32-bit floats), so no
-    whole-path copy is made.
+    ``user_T_tcp`` (n, 4, 4) replaces the poses read. The flange poses are made chunk by chunk
+    as the IK takes them (:func:`flange_poses`: no whole-path (n, 4, 4) copy).
 
     Returns (joints_deg (n, 6), ConfigIK of the Cartesian rows or None).
     """
@@ -229,28 +228,85 @@ def program_positions(robot, read, base_T_user: np.ndarray, flange_T_tcp: np.nda
         return J, None
     T = read.user_T_tcp if user_T_tcp is None else user_T_tcp
     rows = np.flatnonzero(cart)
-    tcp_T_flange = invert(flange_T_tcp)[None]
-    base_T_flange = np.empty((len(rows), 4, 4))
-    for s in chunks(len(rows)):  # the same bytes as the whole-path products, point by point
-        user = T[rows[s]] if poses is None else poses(T[rows[s]])
-        base_T_flange[s] = base_T_user[None] @ user @ tcp_T_flange
     every = cart.all()   # a Cartesian program: the read arrays themselves, no copies
     window = None if read.joint_window_deg is None else (
         read.joint_window_deg if every else read.joint_window_deg[cart])
     branch = np.asarray(read.branch) if every else np.asarray(read.branch)[cart]
-    res = ik_config(robot, base_T_flange, branch, window)
+    res = ik_config(robot, flange_poses(T, rows, base_T_user, flange_T_tcp), branch, window)
     J[cart] = res.joints_deg
     return J, res
+
+
+def flange_poses(user_T_tcp: np.ndarray, rows: np.ndarray, base_T_user: np.ndarray,
+                 flange_T_tcp: np.ndarray, poses=None):
+    """``f(s)`` -> (m, 4, 4): the controller's flange poses ``base_T_user @ user_T_tcp[rows[s]]
+    @ inv(flange_T_tcp)`` of a slice ``s`` of the rows ``rows`` (k,) (what
+    :func:`ofpcomp.model.ik_config` takes chunk by chunk); ``poses`` (optional) turns the
+    chunk of TCP poses (m, 4, 4) into the poses used (:func:`float32_poses`). Each point's
+    products are those of the whole-path products, point by point."""
+    tcp_T_flange = invert(flange_T_tcp)[None]
+
+    def chunk(s: slice) -> np.ndarray:
+        user = user_T_tcp[rows[s]] if poses is None else poses(user_T_tcp[rows[s]])
+        return base_T_user[None] @ user @ tcp_T_flange
+
+    return chunk
 
 
 def float32_poses(T: np.ndarray) -> np.ndarray:
     """(n, 4, 4) poses as a 32-bit-float controller holds them: positions and rotation entries
     rounded to float32, the rotation made orthonormal again (an estimate for WPR, A B C and
-    quaternion storage, which round 3 or 4 numbers instead of 9)."""
+    quaternion storage, which round 3 or 4 numbers instead of 9).
+
+    The orthonormal rotation is the polar factor (the nearest rotation, ``U @ Vt`` of the SVD),
+    by two Newton-Schulz steps ``X (3 I - X^T X) / 2``: from a rounding of ~6e-8 the first
+    leaves ~1e-14, the second the last bits (closer to orthonormal than the SVD's own product;
+    both agree to ~1e-14, ``tests/test_cartesian_krlrapid.py``)."""
     T32 = np.array(T, dtype=np.float32).astype(np.float64)
-    U, _, Vt = np.linalg.svd(T32[:, :3, :3])
-    T32[:, :3, :3] = U @ Vt
+    X = T32[:, :3, :3]
+    for _ in range(2):
+        X = X @ (1.5 * np.eye(3) - 0.5 * (np.swapaxes(X, 1, 2) @ X))
+    T32[:, :3, :3] = X
     return T32
+
+
+#: mm / rad: :func:`float32_joints` refines the rows whose Newton-step remainder bound is above
+FLOAT32_STEP_TOL_MM, FLOAT32_STEP_TOL_RAD = 1e-9, 1e-11
+
+
+def float32_joints(robot, read, base_T_user: np.ndarray, flange_T_tcp: np.ndarray,
+                   J: np.ndarray, res) -> np.ndarray:
+    """(n, 6) deg: the controller joints of a read program's Cartesian poses as a 32-bit-float
+    controller holds them (:func:`float32_poses`), from the joints ``J`` (n, 6) deg the
+    controller's IK gave for the poses as read (:func:`program_positions`, ``res`` its
+    ConfigIK, every Cartesian row solved); joint rows as in ``J``.
+
+    The float32 pose is within ~1e-4 mm / 1e-7 rad of the pose read, so its solution in the
+    same configuration is one Newton step ``dq = Jac(q)^-1 e`` from ``q`` on the nominal chain
+    (the same branch and turns: a continuous solution moved by ~1e-7 rad). The step's remainder
+    is at most ``R |dq|_1^2 / 2`` mm and ``|dq|_1^2 / 2`` rad (``R`` the chain's reach, which
+    bounds every second derivative of the flange position); rows where that bound passes
+    :data:`FLOAT32_STEP_TOL_MM` / :data:`FLOAT32_STEP_TOL_RAD` are refined on to 1e-12 mm
+    (:func:`ofpcomp.model.refine`). ``tests/test_cartesian_krlrapid.py`` holds it to the full IK
+    of the float32 poses on random poses of every bundled arm."""
+    cart = np.flatnonzero(np.asarray(read.cartesian, bool))
+    J32 = np.array(J, float)
+    pose = flange_poses(read.user_T_tcp, cart, base_T_user, flange_T_tcp, float32_poses)
+    nominal = Chain(robot)
+    reach = (np.abs(robot.dh[1]).sum() + np.abs(robot.dh[2]).sum()
+             + np.linalg.norm(robot.flange[:3, 3]))
+    for s in chunks(len(cart)):
+        target, q = pose(s), res.q[s]
+        T, jac = nominal.joint_jacobian(q)
+        dq = np.linalg.solve(jac, pose_error(target, T)[..., None])[..., 0]
+        q = q + dq
+        step = np.abs(dq).sum(axis=1) ** 2 / 2
+        far = ~((reach * step <= FLOAT32_STEP_TOL_MM) & (step <= FLOAT32_STEP_TOL_RAD))
+        if far.any():
+            q[far] = refine(robot, target[far], q[far], None, tol_mm=1e-12, tol_rad=1e-14,
+                            max_iter=5).q
+        J32[cart[s]] = np.rad2deg(robot.to_controller(q))
+    return J32
 
 
 def prove_cartesian(job, read, feed_mm_s: np.ndarray, fk_real, judged: np.ndarray | None = None):
@@ -276,10 +332,8 @@ def prove_cartesian(job, read, feed_mm_s: np.ndarray, fk_real, judged: np.ndarra
     if res is not None and not res.ok.all():
         raise SafetyError("the controller's IK of the written positions in their written "
                           f"configuration refuses {res.refused()}", file=where)
-    J32 = J
-    if res is not None:
-        del res
-        J32 = program_positions(robot, read, base_T_user, flange_T_tcp, poses=float32_poses)[0]
+    J32 = J if res is None else float32_joints(robot, read, base_T_user, flange_T_tcp, J, res)
+    del res
     J_comp = job.controller_joints_deg
     jerr = np.abs(J - J_comp).max(axis=1)
     if not (jerr <= JOINT_TOLERANCE_DEG).all():

@@ -248,8 +248,17 @@ def _rz_batch(t):
     return R
 
 
-def branch_index(robot: RobotModel, q: np.ndarray) -> np.ndarray:
-    """Geometric branch index 0..7 of solutions ``q`` (..., 6) -> (...) int (module docstring)."""
+#: the link frame vectors :func:`branch_index` reads (:meth:`Chain.frames` kinds)
+BRANCH_KINDS = ("z", "o", "x")
+
+
+def branch_index(robot: RobotModel, q: np.ndarray, frames: dict | None = None) -> np.ndarray:
+    """Geometric branch index 0..7 of solutions ``q`` (..., 6) -> (...) int (module docstring).
+
+    ``frames``: the link frames of finite solutions ``q`` (m, 6) when already computed
+    (:meth:`Chain.frames` with at least :data:`BRANCH_KINDS`; no forward pass then)."""
+    if frames is not None:
+        return _branch_index(robot, q, frames)
     shape = q.shape[:-1]
     qq = np.nan_to_num(q.reshape(-1, 6))
     parts = chunks(len(qq))   # each solution on its own: chunks keep the link frames small
@@ -258,9 +267,11 @@ def branch_index(robot: RobotModel, q: np.ndarray) -> np.ndarray:
     return _branch_index(robot, qq).reshape(shape)
 
 
-def _branch_index(robot: RobotModel, qq: np.ndarray) -> np.ndarray:
-    """:func:`branch_index` of (m, 6) finite solutions -> (m,) int."""
-    _, fr = Chain(robot).frames(qq)
+def _branch_index(robot: RobotModel, qq: np.ndarray, fr: dict | None = None) -> np.ndarray:
+    """:func:`branch_index` of (m, 6) finite solutions -> (m,) int; ``fr``, their link frames
+    (:meth:`Chain.frames` with at least :data:`BRANCH_KINDS`) when already computed."""
+    if fr is None:
+        _, fr = Chain(robot).frames(qq, BRANCH_KINDS)
     o = fr["o"]  # origins of DH frames 0..5: points on the joint axes
     O4, O5 = o[4], o[5]  # end of the arm plane; where the J5 and J6 axes meet
     J2, J3 = o[1], o[2]

@@ -43,7 +43,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ofpcomp.base import POLICY, chunks
-from ofpcomp.model._ik import branch_index, ik_family, nominal_branches, refine
+from ofpcomp.model._ik import (BRANCH_KINDS, branch_index, ik_family, nominal_branches,
+                               refine)
+from ofpcomp.model._kinematics import Chain, pose_error
 from ofpcomp.model._robot import RobotModel
 
 #: status of a point (:attr:`ConfigIK.status`)
@@ -123,7 +125,8 @@ def _pick(robot: RobotModel, T: np.ndarray, b: np.ndarray):
     A closed form solves the formula's branch ``b`` of every point first; only the points whose
     solution there does not carry the label ``b`` get all eight (:func:`_pick_all`), which
     gives the same joints as solving all eight everywhere (each branch of each pose is computed
-    on its own) at the cost of one or two branches."""
+    on its own) at the cost of one or two branches. One forward pass over the solutions gives
+    both their labels and their residual (:func:`_polish`)."""
     if ik_family(robot) == "numeric":
         return _pick_all(robot, T, b)
     n = len(T)
@@ -133,13 +136,23 @@ def _pick(robot: RobotModel, T: np.ndarray, b: np.ndarray):
     rows = np.arange(n)
     q = np.nan_to_num(br.q[rows, bb])
     own = br.reachable[rows, bb] & (b >= 0)
-    own[own] = branch_index(robot, q[own]) == b[own]
     del br
+    T_own, fr = Chain(robot).frames(q[own], BRANCH_KINDS)
+    label = branch_index(robot, q[own], fr)
+    del fr
+    mine = label == b[own]
+    own[own] = mine
     found = own.copy()
     other = np.flatnonzero(~own)
     if len(other):
         q[other], found[other] = _pick_all(robot, T[other], b[other], polish=False)
-    _polish(robot, T, b, q, found)
+    reached = np.empty((n, 4, 4))
+    reached[own] = T_own[mine]
+    del T_own
+    if len(other):
+        got = other[found[other]]
+        reached[got] = Chain(robot).fk(q[got])
+    _polish(robot, T, b, q, found, reached[found])
     return q, found
 
 
@@ -164,16 +177,35 @@ def _pick_all(robot: RobotModel, T: np.ndarray, b: np.ndarray, polish: bool = Tr
     return q, found
 
 
+#: :func:`_polish` tolerances: mm and rad of the nominal flange pose
+POLISH_TOL_MM, POLISH_TOL_RAD = 1e-12, 1e-14
+
+
 def _polish(robot: RobotModel, T: np.ndarray, b: np.ndarray, q: np.ndarray,
-            found: np.ndarray) -> None:
+            found: np.ndarray, reached: np.ndarray | None = None) -> None:
     """Newton on the nominal chain to float precision, in place on the ``found`` rows of ``q``
     (n, 6) (the numeric family stops at 1e-9 mm / 1e-9 rad, the closed forms lose digits near
-    their boundaries); steps that do not improve are rejected, so the branch stays."""
-    if found.any():
-        res = refine(robot, T[found] @ robot.flange, q[found], None, tol_mm=1e-12,
-                     tol_rad=1e-14, max_iter=3)
-        keep = branch_index(robot, res.q) == b[found]
-        q[np.flatnonzero(found)[keep]] = res.q[keep]
+    their boundaries); steps that do not improve are rejected, so the branch stays.
+
+    ``reached`` (k, 4, 4), the nominal flange poses of the ``found`` rows when already known.
+    Rows already within :data:`POLISH_TOL_MM` / :data:`POLISH_TOL_RAD` are left as they are
+    (:func:`~ofpcomp.model.refine` would stop there before its first step: the same test on
+    the same forward pass), so only the others are refined and labelled again."""
+    idx = np.flatnonzero(found)
+    if not len(idx):
+        return
+    target = T[idx] @ robot.flange
+    if reached is None:
+        reached = Chain(robot).fk(q[idx])
+    e = pose_error(target, reached)
+    done = ((np.linalg.norm(e[:, :3], axis=1) <= POLISH_TOL_MM)
+            & (np.linalg.norm(e[:, 3:], axis=1) <= POLISH_TOL_RAD))
+    idx, target = idx[~done], target[~done]
+    if len(idx):
+        res = refine(robot, target, q[idx], None, tol_mm=POLISH_TOL_MM, tol_rad=POLISH_TOL_RAD,
+                     max_iter=3)
+        keep = branch_index(robot, res.q) == b[idx]
+        q[idx[keep]] = res.q[keep]
 
 
 class _Unwrap:
@@ -239,7 +271,9 @@ def ik_config(robot: RobotModel, base_T_flange: np.ndarray, branch, window_deg=N
         Nominal robot: the model the controller computes with.
     base_T_flange
         (n, 4, 4) mm, the controller's flange (faceplate, ``robot.flange`` included) in the
-        robot base frame: ``base_T_user @ user_T_tcp @ inv(flange_T_tcp)`` of the program.
+        robot base frame: ``base_T_user @ user_T_tcp @ inv(flange_T_tcp)`` of the program; or a
+        function of a slice ``s`` giving those poses (m, 4, 4) of points ``s`` (a long path's
+        poses made chunk by chunk, :func:`ofpcomp.compensation.flange_poses`).
     branch
         (n,) int 0..7 (:func:`ofpcomp.model.branch_index`), -1 = keep the point before's.
     window_deg
@@ -255,8 +289,11 @@ def ik_config(robot: RobotModel, base_T_flange: np.ndarray, branch, window_deg=N
     -------
     ConfigIK
     """
-    T = np.asarray(base_T_flange, float).reshape(-1, 4, 4)
-    n = len(T)
+    if callable(base_T_flange):
+        pose, n = base_T_flange, len(np.asarray(branch).reshape(-1))
+    else:
+        T = np.asarray(base_T_flange, float).reshape(-1, 4, 4)
+        pose, n = T.__getitem__, len(T)
     b_in = np.asarray(branch, int).reshape(-1)
     if b_in.shape != (n,) or np.any((b_in < -1) | (b_in > 7)):
         raise ValueError(f"branch must be ({n},) ints -1..7, got {np.asarray(branch)!r}")
@@ -271,7 +308,7 @@ def ik_config(robot: RobotModel, base_T_flange: np.ndarray, branch, window_deg=N
     q_sol, found = np.empty((n, 6)), np.empty(n, bool)
     flange_inv = np.linalg.inv(robot.flange)
     for s in parts:
-        q_sol[s], found[s] = _pick(robot, T[s] @ flange_inv, b[s])
+        q_sol[s], found[s] = _pick(robot, pose(s) @ flange_inv, b[s])
     status[(status == "ok") & ~found] = "unreachable"
     sing = np.abs(np.sin(q_sol[:, 4] + robot.dh[0, 4])) < POLICY.wrist_singular_sin
     status[(status == "ok") & sing] = "singular"
