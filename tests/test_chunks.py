@@ -232,3 +232,14 @@ def test_program_spec_makes_targets_only_for_the_formats_that_write_them(robot, 
     assert _same(program_spec(job, fmt="csv").targets_xyzwpr, whole.targets_xyzwpr)
     cp = write_checked_program(job, "csv", tmp_path / "p.csv", allow=True)   # default spec
     assert read_program(cp.written.paths[0]).targets_xyzwpr.shape == (12, 6)
+
+
+def test_release_freed_memory_finds_glibc_malloc_trim():
+    """On glibc the heap trim is really called (not a silent no-op); elsewhere it is one."""
+    import platform
+    import ofpcomp.base._chunks as chunking
+    from ofpcomp.base import release_freed_memory
+    release_freed_memory()
+    release_freed_memory()
+    if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
+        assert chunking._TRIM[0] is not None

@@ -29,6 +29,7 @@ __getattr__, __dir__, __all__ = exports(__name__, {
     "check_type": "_checks",
     "check_vector": "_checks",
     "quoted": "_errors",
+    "release_freed_memory": "_chunks",
     "shown": "_checks",
     "fit_rigid": "_transforms",
     "invert": "_transforms",

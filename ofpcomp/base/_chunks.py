@@ -34,3 +34,26 @@ def chunks(n: int, size: int | None = None, *, share: int = 1) -> list[slice]:
     if size < 1:
         raise ValueError(f"chunk size must be >= 1, got {size}")
     return [slice(s, min(s + size, n)) for s in range(0, n, size)]
+
+
+_TRIM: list = []
+
+
+def release_freed_memory() -> None:
+    """Give the pages the C heap holds free back to the system (glibc's ``malloc_trim(0)``); a
+    no-op where the C library has no such call.
+
+    A long program read or written makes millions of small objects (lines, number texts); once
+    freed, glibc keeps their pages in its heap, pinned by the arrays allocated among them - at
+    1,000,000 points about 300 MB of resident memory that holds nothing (measured on the KRL
+    read-back: 630 MB resident for 334 MB of arrays, 370 MB after the trim). The stages that
+    make them call this when done (:func:`ofpcomp.compensation.write_checked_program`); it
+    frees nothing that is in use and changes no result."""
+    if not _TRIM:
+        import ctypes
+        try:  # the process's own symbols: the C library it runs on
+            _TRIM.append(ctypes.CDLL(None).malloc_trim)
+        except (OSError, AttributeError):
+            _TRIM.append(None)
+    if _TRIM[0] is not None:
+        _TRIM[0](0)

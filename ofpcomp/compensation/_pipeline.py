@@ -21,7 +21,7 @@ from ofpcomp.compensation._compensate import (Compensation, PathIK, PathIssue, c
 from ofpcomp.compensation._deviation import Deviation, fk_deviation, fk_deviations
 from ofpcomp.compensation._residual import (Reached, compensate_residual, harmonics_region,
                                            residual_region)
-from ofpcomp.base import POLICY, InputError, SafetyError, chunks
+from ofpcomp.base import POLICY, InputError, SafetyError, chunks, release_freed_memory
 from ofpcomp.model import Chain
 from ofpcomp.model import Geometry
 from ofpcomp.post import ProgramSpec, WrittenProgram, read_program, write_program
@@ -284,7 +284,8 @@ class CheckedProgram:
     Attributes
     ----------
     written
-        What the post-processor wrote.
+        What the post-processor wrote (a Cartesian program's poses, branches and turn windows
+        as written are the arrays of the program read back: the same values).
     rounding
         Where the joints *as written* (read back from the file; of a Cartesian program the
         joints the controller's nominal IK gives for the positions read back in their written
@@ -448,6 +449,7 @@ def write_checked_program(job: CompensationJob, fmt: str, out: str | os.PathLike
             "refusing to write the program: " + "; ".join(i.describe() for i in blocking)
             + " (--allow-unsafe, allow=True from Python, writes it anyway)"
         )
+    release_freed_memory()  # the compensation's temporaries (a long path's: see the function)
     spec = spec or program_spec(job, fmt=fmt)
     feed = program_speeds(job.path, job.cell)
     if positions == "cartesian":
@@ -460,6 +462,7 @@ def write_checked_program(job: CompensationJob, fmt: str, out: str | os.PathLike
                                                             job.cell.max_tcp_speed_mm_s))
     written = write_program(fmt, job.controller_joints_deg, spec, out)
     del spec  # a Cartesian program's whole-path poses are not needed for the read-back
+    release_freed_memory()  # the writer's texts
     try:  # the program stays on disk only with its read-back check passed (even on Ctrl-C)
         return _read_back(job, fmt, written, blocking, brand_warning, feed)
     except BaseException:
@@ -467,11 +470,24 @@ def write_checked_program(job: CompensationJob, fmt: str, out: str | os.PathLike
         raise
 
 
+#: the Cartesian arrays of a :class:`~ofpcomp.post.WrittenProgram`
+_WRITTEN_CARTESIAN = ("user_T_tcp", "branch", "joint_window_deg")
+
+
 def _read_back(job: CompensationJob, fmt: str, written: WrittenProgram,
                blocking: list[PathIssue], brand_warning: str | None = None,
                feed: np.ndarray | None = None) -> CheckedProgram:
     """Read a written program back and measure its rounding through the identified model."""
+    # a Cartesian program's poses, branches and windows as written are those the reader gives
+    # back (the same values, tests/test_cartesian_krlrapid.py): the read program's are kept,
+    # not two copies of a long program's through the read and the proof
+    cartesian = [f for f in _WRITTEN_CARTESIAN if getattr(written, f) is not None]
+    for f in cartesian:
+        setattr(written, f, None)
     back = read_program(written.paths[0], fmt)
+    release_freed_memory()  # the reader's lines and number texts
+    for f in cartesian:
+        setattr(written, f, getattr(back, f))
     if len(back.joints_deg) != len(job.compensation.q):
         raise SafetyError(f"the written program holds {len(back.joints_deg)} points, expected "
                           f"{len(job.compensation.q)}", file=written.paths[0])

@@ -300,57 +300,80 @@ def ik_config(robot: RobotModel, base_T_flange: np.ndarray, branch, window_deg=N
     W = None if window_deg is None else np.asarray(window_deg, float).reshape(n, 6, 2)
     start = None if start_deg is None else np.deg2rad(np.asarray(start_deg, float).reshape(6))
     b = _resolve_branch(robot, b_in, start_deg)
-    status = np.full(n, "ok", dtype=object)
-    status[b < 0] = "no-config"
-    # the poses one chunk at a time (each point on its own; the numeric family seeds its
-    # branches across the whole batch, so it takes the batch at once)
-    parts = chunks(n) if ik_family(robot) != "numeric" else [slice(0, n)]
-    q_sol, found = np.empty((n, 6)), np.empty(n, bool)
+    keys = list(CONFIG_STATUS)
+    code = np.where(b < 0, keys.index("no-config"), 0).astype(np.int8)   # 0: "ok"
+    # the poses one chunk at a time, each point on its own, the turns followed across chunks;
+    # the numeric family seeds its branches across the whole batch, so it solves it at once
+    numeric = ik_family(robot) == "numeric"
     flange_inv = np.linalg.inv(robot.flange)
-    for s in parts:
-        q_sol[s], found[s] = _pick(robot, pose(s) @ flange_inv, b[s])
-    status[(status == "ok") & ~found] = "unreachable"
-    sing = np.abs(np.sin(q_sol[:, 4] + robot.dh[0, 4])) < POLICY.wrist_singular_sin
-    status[(status == "ok") & sing] = "singular"
-    J = robot.to_controller(q_sol)
-    del q_sol
-    turn = _turnable(robot)
-    Jw = np.where(turn, (J + np.pi) % (2 * np.pi) - np.pi, J)  # wrapped where turns are free
-    # reference: the continuous path, on the turn of the last pinned point (the start before)
-    rows = np.maximum.accumulate(np.where(found, np.arange(n), 0))  # unsolved: the row before
-    unwrap = _Unwrap()
-    k = None
-    Jsel = np.empty((n, 6))
-    no_win = np.zeros(n, bool)
+    if numeric:
+        q_all, found_all = _pick(robot, pose(slice(0, n)) @ flange_inv, b)
+    turns = _Turns(robot, start, margin)
+    Jdeg, q = np.empty((n, 6)), np.empty((n, 6))
     for s in chunks(n):
-        u = unwrap(Jw[rows[s]])
-        if k is None:
-            k = np.zeros(6) if start is None else np.round((start - u[0]) / (2 * np.pi))
-        c = _Candidates(robot, turn, Jw[s], None if W is None else W[s], margin)
+        q_sol, found = (q_all[s], found_all[s]) if numeric else _pick(
+            robot, pose(s) @ flange_inv, b[s])
+        c = code[s]
+        c[(c == 0) & ~found] = keys.index("unreachable")
+        sing = np.abs(np.sin(q_sol[:, 4] + robot.dh[0, 4])) < POLICY.wrist_singular_sin
+        c[(c == 0) & sing] = keys.index("singular")
+        Jsel, no_win = turns(robot.to_controller(q_sol), found, None if W is None else W[s])
+        del q_sol
+        c[(c == 0) & no_win] = keys.index("window")
+        qs = robot.from_controller(Jsel)
+        c[(c == 0) & ~robot.within_limits(np.nan_to_num(qs), margin)] = keys.index("limits")
+        qs[c != 0] = np.nan
+        Jd = np.rad2deg(Jsel, out=Jsel)
+        Jd[c != 0] = np.nan
+        q[s], Jdeg[s] = qs, Jd
+    return ConfigIK(Jdeg, q, np.where(b >= 0, b, -1), np.array(keys)[code])
+
+
+class _Turns:
+    """The turns of the controller joints of chunk after chunk of points, in order (module
+    docstring): free axes continue the path from the last solved point (:class:`_Unwrap`, the
+    start position before the first), windowed axes take the candidate in their window nearest
+    to it, on the turn of the last pinned point - every carry (the unwrap's, the pinned turn
+    ``k``, the last solved point's joints) kept from one chunk to the next, so the chunks give
+    the bits of one whole-path pass."""
+
+    def __init__(self, robot: RobotModel, start, margin: float):
+        self.robot, self.start, self.margin = robot, start, margin
+        self.turn = _turnable(robot)
+        self.unwrap = _Unwrap()
+        self.k = None       # (6,) the pinned turn so far
+        self.prev = None    # (1, 6) wrapped joints of the last solved point (row 0 before one)
+
+    def __call__(self, J: np.ndarray, found: np.ndarray, W):
+        """(Jsel (m, 6) rad, no_win (m,) bool) for controller joints ``J`` (m, 6) rad of the
+        chunk's solutions (``found`` (m,) bool: solved), windows ``W`` (m, 6, 2) deg or None."""
+        turn, m = self.turn, len(J)
+        Jw = np.where(turn, (J + np.pi) % (2 * np.pi) - np.pi, J)  # wrapped where turns are free
+        # reference: the continuous path, on the turn of the last pinned point (the start
+        # before); an unsolved point takes the last solved one's (the path's first before one)
+        if self.prev is None:
+            self.prev = Jw[:1]
+        last = np.maximum.accumulate(np.where(found, np.arange(m), -1))
+        ref_in = np.where((last >= 0)[:, None], Jw[np.maximum(last, 0)], self.prev)
+        self.prev = ref_in[-1:]
+        u = self.unwrap(ref_in)
+        if self.k is None:
+            self.k = (np.zeros(6) if self.start is None
+                      else np.round((self.start - u[0]) / (2 * np.pi)))
+        c = _Candidates(self.robot, turn, Jw, W, self.margin)
         Jpin = np.take_along_axis(c.cand, np.argmax(c.in_win & c.in_lim, axis=2)[..., None],
                                   2)[..., 0]
         k_pin = np.where(c.pinned, np.round((Jpin - u) / (2 * np.pi)), np.nan)
         # the turn of the last pinned point, carried from chunk to chunk
-        last = np.maximum.accumulate(np.where(c.pinned, np.arange(len(Jpin))[:, None], -1),
-                                     axis=0)
-        k = np.where(last >= 0, np.take_along_axis(np.nan_to_num(k_pin), np.maximum(last, 0), 0),
-                     k)
+        pin = np.maximum.accumulate(np.where(c.pinned, np.arange(m)[:, None], -1), axis=0)
+        k = np.where(pin >= 0, np.take_along_axis(np.nan_to_num(k_pin), np.maximum(pin, 0), 0),
+                     self.k)
         ref = u + 2 * np.pi * k
-        k = k[-1]
+        self.k = k[-1]
         # free axes: the continuous value itself (inside the limits or refused); windowed axes:
         # the candidate in the window nearest to it, inside the limits or refused
         cost = np.abs(c.cand - ref[..., None]) + np.where(c.in_lim, 0.0, 1e6)
         best = np.argmin(np.where(c.in_win, cost, np.inf), axis=2)
-        Jsel[s] = np.where(turn, np.take_along_axis(c.cand, best[..., None], 2)[..., 0], J[s])
-        no_win[s] = (c.fixed & ~c.in_win.any(axis=2)).any(axis=1)
-    del J, Jw, rows
-    status[(status == "ok") & no_win] = "window"
-    q = robot.from_controller(Jsel)
-    bad_lim = ~robot.within_limits(np.nan_to_num(q), margin)
-    status[(status == "ok") & bad_lim] = "limits"
-    ok = status == "ok"
-    q[~ok] = np.nan
-    Jdeg = np.rad2deg(Jsel, out=Jsel)
-    Jdeg[~ok] = np.nan
-    return ConfigIK(Jdeg, q, np.where(b >= 0, b, -1), status.astype(str))
+        Jsel = np.where(turn, np.take_along_axis(c.cand, best[..., None], 2)[..., 0], J)
+        return Jsel, (c.fixed & ~c.in_win.any(axis=2)).any(axis=1)
 
