@@ -222,10 +222,9 @@ def program_positions(robot, read, base_T_user: np.ndarray, flange_T_tcp: np.nda
 
     Returns (joints_deg (n, 6), ConfigIK of the Cartesian rows or None).
     """
-    J = np.array(read.joints_deg, float)
     cart = np.asarray(read.cartesian, bool)
     if not cart.any():
-        return J, None
+        return np.array(read.joints_deg, float), None
     T = read.user_T_tcp if user_T_tcp is None else user_T_tcp
     rows = np.flatnonzero(cart)
     every = cart.all()   # a Cartesian program: the read arrays themselves, no copies
@@ -233,6 +232,9 @@ def program_positions(robot, read, base_T_user: np.ndarray, flange_T_tcp: np.nda
         read.joint_window_deg if every else read.joint_window_deg[cart])
     branch = np.asarray(read.branch) if every else np.asarray(read.branch)[cart]
     res = ik_config(robot, flange_poses(T, rows, base_T_user, flange_T_tcp), branch, window)
+    if every:   # every row the IK's (the read joints are NaN there): no second (n, 6) array
+        return res.joints_deg, res
+    J = np.array(read.joints_deg, float)
     J[cart] = res.joints_deg
     return J, res
 
@@ -342,8 +344,7 @@ def prove_cartesian(job, read, feed_mm_s: np.ndarray, fk_real, judged: np.ndarra
                           f"joints {_fmt(J[i])} deg, not the compensated {_fmt(J_comp[i])} deg "
                           "(another solution or turn)", file=where)
     del J_comp
-    q = robot.from_controller(np.deg2rad(J))
-    path, p_prog, p_real = _real_path(job, q, fk_real, flange_T_tcp)
+    path, p_prog, p_real = _real_path(job, J, fk_real, flange_T_tcp)
     ratio = speed_ratio(job, read, p_prog, p_real, feed_mm_s)
     if judged is not None:
         ratio[~judged] = np.nan
@@ -352,22 +353,25 @@ def prove_cartesian(job, read, feed_mm_s: np.ndarray, fk_real, judged: np.ndarra
     return J, J32, CartesianProof(J, jerr, path, ratio, frames)
 
 
-def _real_path(job, q: np.ndarray, fk_real, flange_T_tcp: np.ndarray):
-    """(Deviation of the identified robot's TCP at model joints ``q`` (n, 6) from the
+def _real_path(job, J_deg: np.ndarray, fk_real, flange_T_tcp: np.ndarray):
+    """(Deviation of the identified robot's TCP at controller joints ``J_deg`` (n, 6) from the
     theoretical path, the controller's nominal TCP positions (n, 3), the identified robot's
-    (n, 3)), chunk by chunk (no whole-path pose arrays; each point computed on its own)."""
-    n = len(q)
+    (n, 3)), chunk by chunk (no whole-path pose or model-joint arrays; each point computed on
+    its own)."""
+    n = len(J_deg)
+    robot = job.robot
     axes = job.axes_base()
     path = Deviation(np.empty((n, 3)), np.empty(n), np.empty(n), np.empty(n), np.empty(n))
     p_prog, p_real = np.empty((n, 3)), np.empty((n, 3))
     nominal = Chain(job.robot)
     for s in chunks(n):
-        T_real = fk_real(q[s])
+        q = robot.from_controller(np.deg2rad(J_deg[s]))
+        T_real = fk_real(q)
         d = deviation(job.base_T_tcp[s], T_real, axes[s])
         for f in ("vector", "norm", "normal", "tangential", "angle_deg"):
             getattr(path, f)[s] = getattr(d, f)
         p_real[s] = T_real[:, :3, 3]
-        p_prog[s] = (nominal.fk(q[s]) @ flange_T_tcp)[:, :3, 3]  # the controller's nominal TCP
+        p_prog[s] = (nominal.fk(q) @ flange_T_tcp)[:, :3, 3]  # the controller's nominal TCP
     return path, p_prog, p_real
 
 

@@ -75,25 +75,31 @@ class ConfigIK:
     branch
         (n,) int, the branch used (the written one, or kept from the point before); -1 where
         none could be given.
-    status
-        (n,) str, a key of :data:`CONFIG_STATUS` (``"ok"`` where solved).
+    code
+        (n,) int8, the index of each point's status in :data:`CONFIG_STATUS` (0: ``"ok"``;
+        one byte a point where the strings take 44).
     """
 
     joints_deg: np.ndarray
     q: np.ndarray
     branch: np.ndarray
-    status: np.ndarray
+    code: np.ndarray
+
+    @property
+    def status(self) -> np.ndarray:
+        """(n,) str, a key of :data:`CONFIG_STATUS` (``"ok"`` where solved)."""
+        return np.array(list(CONFIG_STATUS))[self.code]
 
     @property
     def ok(self) -> np.ndarray:
         """(n,) bool: solved."""
-        return self.status == "ok"
+        return self.code == 0
 
     def refused(self) -> str:
         """One line naming the refused points (1-based) by reason; "" when all are solved."""
         parts = []
-        for key, text in CONFIG_STATUS.items():
-            idx = np.flatnonzero(self.status == key)
+        for c, (key, text) in enumerate(CONFIG_STATUS.items()):
+            idx = np.flatnonzero(self.code == c)
             if key == "ok" or not len(idx):
                 continue
             more = f" and {len(idx) - 5} more" if len(idx) > 5 else ""
@@ -326,7 +332,7 @@ def ik_config(robot: RobotModel, base_T_flange: np.ndarray, branch, window_deg=N
         Jd = np.rad2deg(Jsel, out=Jsel)
         Jd[c != 0] = np.nan
         q[s], Jdeg[s] = qs, Jd
-    return ConfigIK(Jdeg, q, np.where(b >= 0, b, -1), np.array(keys)[code])
+    return ConfigIK(Jdeg, q, np.where(b >= 0, b, -1), code)
 
 
 class _Turns:
