@@ -7,14 +7,16 @@ chunk is a matrix-vector product, which BLAS rounds differently from a column of
 product - as a 1-point chunk of the forward kinematics' own streaming does, whole or not)."""
 
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 import ofpcomp.base._chunks as chunking
-from ofpcomp.calibration import Calibration, chain_uncertainty, path_uncertainty, unobservable
-from ofpcomp.compensation import (check_program, compensate_path, load_cell, program_spec,
-                                  write_checked_program)
+from ofpcomp.calibration import (Calibration, chain_uncertainty, observer, path_uncertainty,
+                                 unobservable)
+from ofpcomp.compensation import (check_program, compensate_path, fk_deviation, load_cell,
+                                  program_spec, write_checked_program)
 from ofpcomp.demo import edge_strip
 from ofpcomp.identify import identify
 from ofpcomp.measurements import paper_truth, simulate_study
@@ -149,3 +151,21 @@ def test_compliant_compensation_with_covariance_in_chunks(robot, calibration, mo
             assert _same(getattr(getattr(a, d), f), getattr(getattr(b, d), f)), (d, f)
     _uncertainty_same(a.uncertainty, b.uncertainty)
     assert a.compensated.norm.max() < 1e-6  # the sag compensated
+    # the deviation after comes from the re-measured compliant poses: the bytes of its own pass
+    real = SimpleNamespace(fk=a.fk_real)  # the identified compliant robot
+    alone = fk_deviation(real, a.compensation.q, a.base_T_tcp, a.axes_base())
+    for f in ("vector", "norm", "normal", "tangential", "angle_deg"):
+        assert _same(getattr(alone, f), getattr(a.compensated, f)), f
+
+
+def test_observability_from_the_uncertainty_pass(robot, calibration, monkeypatch):
+    """The observer fed by chain_uncertainty's own Jacobian pass (compensate's and check's one
+    pass) gives what unobservable's separate pass gives, and the uncertainty is unchanged."""
+    monkeypatch.setattr(chunking, "CHUNK_POINTS", SMALL)
+    q = robot.random_joints(30, np.random.default_rng(3), margin=0.1)
+    g = calibration.geometry(tool=load_cell().utool_geometry_rad)
+    obs = observer(robot, calibration)
+    unc = chain_uncertainty(robot, calibration, g, q, observe=obs)
+    alone = unobservable(robot, calibration, g, q, frame_measured=False, tool_sensitivity=None)
+    assert obs.result() == alone and alone[0]  # the fitted frame's gauges: blocking
+    _uncertainty_same(unc, chain_uncertainty(robot, calibration, g, q))

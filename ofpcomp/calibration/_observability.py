@@ -101,16 +101,28 @@ def unobservable(robot: RobotModel, calibration, geometry: Geometry, q: np.ndarr
     weak : names of parameters fixed for this pose set or the noise (not gauges: the TCP feels
         whatever deviation they have; plan better-spread poses)
     """
+    obs = observer(robot, calibration)
+    if obs is None:
+        return [], []
+    q = np.asarray(q, float)
+    for sl in chunks(len(q), share=UNCERTAINTY_SHARE):  # one chunk's (m, 6, k) Jacobian at a time
+        obs.add(chain_jacobian(robot, calibration, geometry, q[sl], obs.names, frame_measured,
+                               tool_sensitivity)[1])
+    return obs.result()
+
+
+def observer(robot: RobotModel, calibration) -> "Observer | None":
+    """The calibration's fixed directions, ready to be measured along a path chunk by chunk
+    (:meth:`Observer.add`); None when it fixed none (or carries no parameter layout)."""
     lay = _layout(calibration)
     fixed = [f for f in (getattr(calibration, "identifiability", {}) or {}).get("fixed", [])
              if isinstance(f, dict) and f.get("name")]
     if lay is None or not fixed:
-        return [], []
+        return None
     names, _, identified, ids = lay
     k = len(names)
     Jm = _measurement_jacobian(robot, calibration, ids, k)
     free = np.flatnonzero(identified)
-    scale = np.array([1e-3 if _unit(n) == "rad" else 1.0 for n in names])
     # the fixed parameters' directions v (k,) and whether each is a gauge of the measurement
     found = []
     for f in fixed:
@@ -124,55 +136,76 @@ def unobservable(robot: RobotModel, calibration, geometry: Geometry, q: np.ndarr
         v[free] -= coef
         gauge = np.linalg.norm(Jm @ v) <= GAUGE_RTOL * max(np.linalg.norm(Jm[:, i]), 1e-300)
         found.append((name, i, v, f.get("reason") != "noise" and gauge))
-    if not found:
-        return [], []
-    # how far each moves the TCP along the path: maxima over the points, chunk by chunk (the
-    # (m, 6, k) chain Jacobian of one chunk at a time)
-    column = np.zeros((len(found), 2))  # the fixed column alone: position, rotation
-    along = np.zeros((len(found), 2))  # along v: |position|, |rotation|
-    cols = [i for _, i, _, _ in found]
-    q = np.asarray(q, float)
-    for sl in chunks(len(q), share=UNCERTAINTY_SHARE):
-        _, Jt = chain_jacobian(robot, calibration, geometry, q[sl], names, frame_measured,
-                               tool_sensitivity)
+    return Observer(names, found) if found else None
+
+
+class Observer:
+    """How far a calibration's fixed directions move the TCP along a path, as maxima over the
+    chunks of its chain Jacobian (:func:`~ofpcomp.calibration._uncertainty.chain_jacobian` over
+    :attr:`names`; :func:`~ofpcomp.calibration._uncertainty.chain_uncertainty` can feed it from
+    its own pass). The maxima do not depend on how the path is cut."""
+
+    def __init__(self, names: list, found: list):
+        #: the calibration's parameter layout the Jacobians are over
+        self.names = names
+        self._found = found  # (name, column, direction v (k,), gauge)
+        self._column = np.zeros((len(found), 2))  # the fixed column alone: position, rotation
+        self._along = np.zeros((len(found), 2))  # along v: |position|, |rotation| (gauges)
+
+    def add(self, Jt: np.ndarray) -> None:
+        """Take in one chunk's (m, 6, len(names)) chain Jacobian."""
         if not len(Jt):
-            continue
-        C = Jt[:, :, cols]  # (m, 6, f)
-        column = np.maximum(column, np.stack([np.abs(C[:, :3]).max(axis=(0, 1)),
-                                              np.abs(C[:, 3:]).max(axis=(0, 1))], axis=1))
-        for j, (_, _, v, _) in enumerate(found):
+            return
+        C = Jt[:, :, [i for _, i, _, _ in self._found]]  # (m, 6, f)
+        self._column = np.maximum(self._column, np.stack([np.abs(C[:, :3]).max(axis=(0, 1)),
+                                                          np.abs(C[:, 3:]).max(axis=(0, 1))],
+                                                         axis=1))
+        for j, (_, _, v, gauge) in enumerate(self._found):
+            if not gauge:  # only its own column counts (result)
+                continue
             move = Jt @ v  # (m, 6)
-            along[j] = np.maximum(along[j], (np.linalg.norm(move[:, :3], axis=1).max(),
-                                             np.linalg.norm(move[:, 3:], axis=1).max()))
-    blocking, weak = [], []
-    for j, (name, i, v, gauge) in enumerate(found):
-        unit = scale[i]
-        if not gauge:
-            if column[j, 0] * unit > EFFECT_TOL_MM or column[j, 1] * unit > EFFECT_TOL_RAD:
-                weak.append(name)
-            continue
-        effect = float(along[j, 0]) * unit
-        turn = float(along[j, 1]) * unit
-        if effect <= EFFECT_TOL_MM and turn <= EFFECT_TOL_RAD:
-            continue
-        turn *= 1e3  # mrad
-        big = np.abs(v) * unit / scale  # the others' motion in their units per unit of it
-        big[i] = 0.0
-        on_frame = big[30:36].max() > 1e-3
-        on_target = big[36:].max(initial=0.0) > 1e-3
-        if on_frame:
-            blocking.append(Unobservable(name, effect, turn, "frame", "--uframe-points (the "
-                            "workpiece datum points measured by the tracker)"))
-        elif on_target:
-            blocking.append(Unobservable(name, effect, turn, "reflectors", "--utool-points (the "
-                            "tool's CAD file with the reflector nests and the TCP)"))
-        elif all(names[j] in _LAST_LINK for j in np.flatnonzero(big > 1e-3)):
-            blocking.append(Unobservable(name, effect, turn, "reflectors", "three reflectors off the "
-                            "flange axis in the calibration (they see the whole flange frame)"))
-        else:
-            blocking.append(Unobservable(name, effect, turn, "robot", "more and better-spread "
-                            "calibration poses (ofpcomp plan-poses)"))
-    return blocking, weak
+            self._along[j] = np.maximum(self._along[j],
+                                        (np.linalg.norm(move[:, :3], axis=1).max(),
+                                         np.linalg.norm(move[:, 3:], axis=1).max()))
+
+    def result(self) -> tuple[list, list]:
+        """(blocking, weak) of the points taken in, as :func:`unobservable` returns them."""
+        names = self.names
+        scale = np.array([1e-3 if _unit(n) == "rad" else 1.0 for n in names])
+        blocking, weak = [], []
+        for j, (name, i, v, gauge) in enumerate(self._found):
+            unit = scale[i]
+            if not gauge:
+                if (self._column[j, 0] * unit > EFFECT_TOL_MM
+                        or self._column[j, 1] * unit > EFFECT_TOL_RAD):
+                    weak.append(name)
+                continue
+            effect = float(self._along[j, 0]) * unit
+            turn = float(self._along[j, 1]) * unit
+            if effect <= EFFECT_TOL_MM and turn <= EFFECT_TOL_RAD:
+                continue
+            blocking.append(_blocking(names, name, i, v, scale, effect, turn * 1e3))
+        return blocking, weak
+
+
+def _blocking(names, name, i, v, scale, effect, turn) -> Unobservable:
+    """The :class:`Unobservable` of gauge ``v`` of parameter ``name`` (column ``i``): what
+    absorbed it decides the remedy. ``turn`` in mrad."""
+    big = np.abs(v) * scale[i] / scale  # the others' motion in their units per unit of it
+    big[i] = 0.0
+    on_frame = big[30:36].max() > 1e-3
+    on_target = big[36:].max(initial=0.0) > 1e-3
+    if on_frame:
+        return Unobservable(name, effect, turn, "frame", "--uframe-points (the workpiece datum "
+                            "points measured by the tracker)")
+    if on_target:
+        return Unobservable(name, effect, turn, "reflectors", "--utool-points (the tool's CAD "
+                            "file with the reflector nests and the TCP)")
+    if all(names[j] in _LAST_LINK for j in np.flatnonzero(big > 1e-3)):
+        return Unobservable(name, effect, turn, "reflectors", "three reflectors off the flange "
+                            "axis in the calibration (they see the whole flange frame)")
+    return Unobservable(name, effect, turn, "robot", "more and better-spread calibration poses "
+                        "(ofpcomp plan-poses)")
 
 
 def _unit(name: str) -> str:

@@ -212,30 +212,45 @@ def chain_jacobian(robot: RobotModel, calibration, geometry: Geometry, q: np.nda
     T : (n, 4, 4) ``meas_T_tcp`` of the identified chain
     J : (n, 6, len(names)) rows [dp (mm); dphi (rad)] per parameter unit (mm, rad)
     """
-    names = list(names)
+    T, (J,) = chain_jacobians(robot, calibration, geometry, q, [names], frame_measured,
+                              tool_sensitivity)
+    return T, J
+
+
+def chain_jacobians(robot: RobotModel, calibration, geometry: Geometry, q: np.ndarray,
+                    name_sets, frame_measured: bool, tool_sensitivity: dict | None):
+    """:func:`chain_jacobian` over several parameter lists from one pass of the chain's
+    parameter Jacobian (its columns do not depend on which are asked for): (T (n, 4, 4),
+    [J (n, 6, len(names)) per list]), each J the same bytes as :func:`chain_jacobian` of its
+    list."""
     g = Geometry(geometry.dh, calibration.measurement_frame, geometry.tool)
+    sets = [list(names) for names in name_sets]
     mask = np.zeros(N_FULL, bool)
-    for n in names:
+    for n in {n for names in sets for n in names}:
         if n in NAMES[:30] or (frame_measured and n in NAMES[30:36]):
             mask[NAMES.index(n)] = True
     T, Jm = Chain(robot, g).param_jacobian(q, mask)
-    J = np.zeros((len(T), 6, len(names)))
-    for col, i in enumerate(np.flatnonzero(mask)):
-        J[:, :, names.index(NAMES[i])] = Jm[:, :, col]
-    if tool_sensitivity:
-        R_fl = T[:, :3, :3] @ g.tool_matrix[:3, :3].T
-        for n, d in tool_sensitivity.items():
+    col = {NAMES[i]: c for c, i in enumerate(np.flatnonzero(mask))}
+    R_fl = T[:, :3, :3] @ g.tool_matrix[:3, :3].T if tool_sensitivity else None
+    out = []
+    for names in sets:
+        J = np.zeros((len(T), 6, len(names)))
+        for j, n in enumerate(names):  # each name's column: in NAMES order as one pass gives it
+            if n in col:
+                J[:, :, j] = Jm[:, :, col[n]]
+        for n, d in (tool_sensitivity or {}).items():
             if n in names:
                 d = np.asarray(d, float)
                 J[:, :3, names.index(n)] = R_fl @ d[:3]
                 J[:, 3:, names.index(n)] = R_fl @ d[3:]
-    return T, J
+        out.append(J)
+    return T, out
 
 
 def chain_uncertainty(robot: RobotModel, calibration, geometry: Geometry, q: np.ndarray, *,
                       frame_measured: bool = False, tool_sensitivity: dict | None = None,
                       workpiece=None, axes: np.ndarray | None = None,
-                      leaves_out=()) -> TcpUncertainty | None:
+                      leaves_out=(), observe=None) -> TcpUncertainty | None:
     """Everything the compensated TCP depends on, propagated to its position on the part.
 
     ``S = J C J^T + S_w`` with ``C`` the calibration's whole parameter covariance (DH
@@ -244,6 +259,10 @@ def chain_uncertainty(robot: RobotModel, calibration, geometry: Geometry, q: np.
     workpiece datum fit's own covariance (``workpiece.point_covariance(p_meas)``, e.g. a
     :class:`ofpcomp.compensation.UframeFit`); in the robot base frame like ``axes`` (n, 3).
     None when the calibration carries no covariance.
+
+    ``observe``: an :class:`~ofpcomp.calibration._observability.Observer` fed with every chunk's
+    Jacobian over its own parameter list, from the same pass (the observability check of the
+    same joints without a second pass over the path).
     """
     found = parameter_covariance(calibration)
     if found is None:
@@ -254,10 +273,13 @@ def chain_uncertainty(robot: RobotModel, calibration, geometry: Geometry, q: np.
     R = xyzwpr_to_matrix(calibration.measurement_frame)[:3, :3].T  # base_R_meas
     out = _empty(n, leaves_out=list(leaves_out))
     sigma = {"parameters": np.empty(n), **({} if workpiece is None else {"workpiece": np.empty(n)})}
+    sets = [names] if observe is None else [names, observe.names]
     for sl in chunks(n, share=UNCERTAINTY_SHARE):  # the (m, 6, k) Jacobian of one chunk at a time
-        T, J = chain_jacobian(robot, calibration, geometry, q[sl], names, frame_measured,
-                              tool_sensitivity)
-        J = J[:, :3]  # the position on the part
+        T, Js = chain_jacobians(robot, calibration, geometry, q[sl], sets, frame_measured,
+                                tool_sensitivity)
+        if observe is not None:
+            observe.add(Js[1])
+        J = Js[0][:, :3]  # the position on the part
         S = J @ C @ J.transpose(0, 2, 1)
         sigma["parameters"][sl] = np.sqrt(np.maximum(np.trace(S, axis1=1, axis2=2), 0))
         if workpiece is not None:

@@ -816,7 +816,8 @@ def compensate_joints(robot: RobotModel, base_T_tcp: np.ndarray, q_nominal: np.n
 
 
 def compensate_compliant(robot: RobotModel, base_T_tcp: np.ndarray, q_nominal: np.ndarray,
-                         identified, compliance: JointCompliance, **kwargs) -> Compensation:
+                         identified, compliance: JointCompliance, *,
+                         axes: np.ndarray | None = None, **kwargs) -> Compensation:
     """Joints that make the identified *compliant* robot reach the targets.
 
     :func:`compensate_joints` on the geometric model gives the loaded joints ``q_l``
@@ -829,6 +830,10 @@ def compensate_compliant(robot: RobotModel, base_T_tcp: np.ndarray, q_nominal: n
     q_nominal : (n, 6) nominal IK (seed and branch)
     identified : Geometry (deviations + the cell's TCP)
     compliance : the identified compliance
+    axes : optional (n, 3) tool axes: ``Compensation.deviations`` is then ``(None, after)``, the
+        solution's deviation from the targets through the compliant model, from the poses the
+        re-measuring computes anyway (the same bytes as ``fk_deviation`` of the commanded joints
+        through that model, without its second compliant forward-kinematics pass)
     kwargs : passed to ``compensate_joints`` (``solver``, ``seed``, ``progress``, tolerances)
 
     Returns
@@ -839,21 +844,26 @@ def compensate_compliant(robot: RobotModel, base_T_tcp: np.ndarray, q_nominal: n
     q, it = unload(robot, compliance, comp.q)
     return remeasured(replace(comp, q=q, iterations=comp.iterations + it), base_T_tcp,
                       lambda qc: compliant_fk(robot, identified, compliance, qc),
-                      "the compliant model", kwargs)
+                      "the compliant model", kwargs, axes=axes)
 
 
 def remeasured(comp: Compensation, base_T_tcp: np.ndarray, T, model: str,
-               kwargs: dict) -> Compensation:
+               kwargs: dict, axes: np.ndarray | None = None) -> Compensation:
     """``comp`` with its residuals re-measured: ``T`` (n, 4, 4) the poses its joints reach through
     ``model`` (words for the issue) - or ``T(q)`` giving them for a chunk of its joints (no
     whole-path poses) - against the targets; tolerances ``tol_mm``/``tol_deg`` of ``kwargs`` or
-    the solver's."""
+    the solver's. With ``axes`` (n, 3) the deviation of those poses from the targets
+    (:func:`~ofpcomp.compensation._deviation.deviation`) becomes ``deviations = (None, it)``;
+    otherwise ``deviations`` is None."""
     n = len(comp.q)
     pe, re = np.empty(n), np.empty(n)
+    after = None if axes is None else Deviation.empty(n)
     for sl in chunks(n):  # each point as in one whole-path pass
         Tc = T(comp.q[sl]) if callable(T) else T[sl]
         pe[sl] = np.linalg.norm(Tc[:, :3, 3] - base_T_tcp[sl, :3, 3], axis=1)
         re[sl] = rotation_angle(Tc[:, :3, :3], base_T_tcp[sl, :3, :3])
+        if after is not None:
+            after.put(sl, deviation(base_T_tcp[sl], Tc, axes[sl]))
     tol_mm = kwargs.get("tol_mm") or RESIDUAL_TOLERANCE[comp.solver][0]
     tol_deg = kwargs.get("tol_deg") or RESIDUAL_TOLERANCE[comp.solver][1]
     issues = [i for i in comp.issues if i.kind != "residual"]
@@ -862,4 +872,5 @@ def remeasured(comp: Compensation, base_T_tcp: np.ndarray, T, model: str,
         issues.insert(0, PathIssue("residual", np.flatnonzero(bad),
                                    f"compensation residual above {tol_mm:g} mm / {tol_deg:g} deg "
                                    f"through {model} (largest {np.nanmax(pe):.3g} mm)"))
-    return replace(comp, position_residual=pe, rotation_residual=re, issues=issues)
+    return replace(comp, position_residual=pe, rotation_residual=re, issues=issues,
+                   deviations=None if after is None else (None, after))

@@ -28,7 +28,8 @@ from ofpcomp.post import ProgramSpec, WrittenProgram, read_program, write_progra
 from ofpcomp.model import RobotModel, check_brand
 from ofpcomp.paths import RAPID, ToolPath
 from ofpcomp.base import matrix_to_xyzwpr
-from ofpcomp.calibration import chain_uncertainty, describe_unobservable, unobservable
+from ofpcomp.calibration import (chain_uncertainty, describe_unobservable, observer,
+                                 unobservable)
 
 #: the rounding error a written program may add (mm): what the issue asks of every post
 ROUNDING_TOLERANCE_MM = POLICY.rounding_tolerance_mm
@@ -147,7 +148,14 @@ def chain_uncertainty_checked(robot: RobotModel, calibration, identified: Geomet
     ut = None if frames is None else frames.utool
     kw = dict(frame_measured=uf is not None,
               tool_sensitivity=None if ut is None else ut.sensitivity)
-    blocking, weak = unobservable(robot, calibration, identified, q, **kw)
+    # the observability check and the uncertainty from one pass of the chain Jacobian
+    obs = observer(robot, calibration)
+    unc = chain_uncertainty(robot, calibration, identified, q, workpiece=uf, axes=axes,
+                            observe=obs, **kw)
+    if unc is None and obs is not None:  # no covariance: the check's pass on its own
+        blocking, weak = unobservable(robot, calibration, identified, q, **kw)
+    else:
+        blocking, weak = obs.result() if obs is not None else ([], [])
     warnings, leaves = [], []
     if weak:
         warnings.append(f"the calibration fixed {', '.join(weak)} (not resolved by its poses "
@@ -163,9 +171,8 @@ def chain_uncertainty_checked(robot: RobotModel, calibration, identified: Geomet
         warnings.append(f"accepted (--accept-unobservable): {text}; the TCP uncertainty "
                         "printed leaves these out")
         leaves += [b.name for b in blocking]
-    unc = chain_uncertainty(robot, calibration, identified, q, workpiece=uf, axes=axes,
-                            leaves_out=leaves, **kw)
     if unc is not None:
+        unc.leaves_out = leaves
         names = set((calibration.covariance or {}).get("names", ()))
         if uf is None and any(n.startswith("base_") for n in names):
             unc.leaves_out.append("workpiece frame (given, not measured)")
@@ -258,14 +265,16 @@ def compensate_path(robot: RobotModel, path: ToolPath, cell: Cell, deviations, *
     if compliance is None and residual is None:
         # the real robot is the identified chain: the solver's own poses give both deviations
         comp = compensate_joints(robot, T, nominal.q, identified, axes=axes, **kw)
+    elif residual is None:  # the re-measured compliant poses give the deviation after
+        comp = compensate_compliant(robot, T, nominal.q, identified, compliance, axes=axes, **kw)
     else:
-        comp = (solve(T, nominal.q) if residual is None else
-                compensate_residual(solve, robot, T, nominal.q, identified, residual, compliance))
-    if comp.deviations is not None:
-        (before, after), comp = comp.deviations, replace(comp, deviations=None)
-    else:
-        real = Reached(robot, identified, compliance, residual)
+        comp = compensate_residual(solve, robot, T, nominal.q, identified, residual, compliance)
+    before, after = comp.deviations or (None, None)
+    comp = replace(comp, deviations=None)
+    real = Reached(robot, identified, compliance, residual)
+    if before is None:
         before = fk_deviation(real, nominal.q, T, axes)
+    if after is None:
         after = fk_deviation(real, comp.q, T, axes)
     job = CompensationJob(path, cell, robot, T, nominal, comp, identified, before, after,
                           [*warnings, *unc_warnings], compliance=compliance,
