@@ -137,6 +137,57 @@ def test_check_report(robot, tmp_path):
     assert "Misplacement check" in files.html.read_text()
 
 
+def _runs_to_indices(csv_text, name):
+    """The indices of list ``name`` of a points.csv (its runs expanded)."""
+    rows = [r.split(",") for r in csv_text.splitlines()[1:]]
+    return [i for n, a, b in rows if n == name for i in range(int(a), int(b) + 1)]
+
+
+def test_long_lists_are_cut_to_the_worst_points(written, monkeypatch, tmp_path):
+    """summary.json holds at most LISTED_POINTS indices per list (the worst beyond the
+    tolerance, ascending; an issue's first), with the count; points.csv holds every one."""
+    job, cp, cal, _ = written
+    monkeypatch.setattr(report, "LISTED_POINTS", 7)
+    s = report.compensation_summary(job, cp, tolerance_mm=0.05, calibration=cal)
+    norm = job.uncompensated.norm
+    beyond = np.flatnonzero(norm > 0.05)
+    assert len(beyond) > 7
+    d = s["deviation"]["uncompensated"]
+    worst = sorted(np.argsort(-norm)[:7].tolist())
+    assert d["beyond_tolerance"] == worst and d["beyond_tolerance_count"] == len(beyond)
+    assert d["beyond_tolerance_complete"] is False and s["point_lists"] == "points.csv"
+    c = s["deviation"]["compensated"]
+    assert c["beyond_tolerance"] == [] and c["beyond_tolerance_complete"] is True
+    lists = report.compensation_point_lists(job, 0.05)
+    assert list(lists) == ["deviation.uncompensated.beyond_tolerance"]
+    text = report.write_point_lists(tmp_path / "points.csv", lists).read_text()
+    assert _runs_to_indices(text, "deviation.uncompensated.beyond_tolerance") == beyond.tolist()
+    assert report.index_runs(np.array([0, 1, 2, 5, 7, 8])).tolist() == [[0, 2], [5, 5], [7, 8]]
+    issue = type("Issue", (), {"kind": "jump", "blocking": True, "indices": np.arange(3, 40, 2),
+                               "describe": lambda self: "a jump"})()
+    (i,) = report.issue_dicts([issue])
+    assert i["indices"] == list(range(3, 17, 2)) and i["count"] == 19
+    assert i["indices_complete"] is False
+    monkeypatch.setattr(report, "LISTED_POINTS", 1000)  # a short path: complete, no file
+    s = report.compensation_summary(job, cp, tolerance_mm=0.05, calibration=cal)
+    assert s["deviation"]["uncompensated"]["beyond_tolerance"] == beyond.tolist()
+    assert s["point_lists"] is None
+
+
+def test_check_report_cuts_its_list_and_writes_every_point(robot, monkeypatch, tmp_path):
+    res = check_program(robot, leading_edge_path(40), load_cell(), Geometry(TABLE2),
+                        tolerance_mm=1.0)
+    monkeypatch.setattr(report, "LISTED_POINTS", 5)
+    files = report.write_check_report(tmp_path, res)
+    s = json.loads(files.summary.read_text())
+    n = res.deviation.norm
+    assert s["beyond_tolerance_count"] == len(res.beyond) > 5
+    assert s["beyond_tolerance"] == sorted(res.beyond[np.argsort(-n[res.beyond])[:5]].tolist())
+    assert s["beyond_tolerance_complete"] is False and s["point_lists"] == "points.csv"
+    text = (tmp_path / "points.csv").read_text()
+    assert _runs_to_indices(text, "beyond_tolerance") == res.beyond.tolist()
+
+
 def test_magnification_is_round_and_stated():
     assert report.magnification(100.0, 1.0) == 20.0
     assert report.magnification(100.0, 0.003) == 5000.0

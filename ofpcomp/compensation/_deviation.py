@@ -45,8 +45,11 @@ class Deviation:
         for f in ("vector", "norm", "normal", "tangential", "angle_deg"):
             getattr(self, f)[sl] = getattr(part, f)
 
-    def stats(self, tolerance_mm: float | None = None) -> dict:
-        """Summary figures (mm, deg) and, with a tolerance, the 0-based points beyond it."""
+    def stats(self, tolerance_mm: float | None = None, listed: int | None = None) -> dict:
+        """Summary figures (mm, deg) and, with a tolerance, the points beyond it:
+        ``beyond_tolerance`` their 0-based indices, ascending; with ``listed`` at most that many
+        (the largest deviations: :func:`worst_points`), ``beyond_tolerance_count`` how many
+        there are and ``beyond_tolerance_complete`` whether all are listed."""
         def s(v):
             v = np.asarray(v, float)
             if v.size == 0:
@@ -67,8 +70,37 @@ class Deviation:
         }
         if tolerance_mm is not None:
             out["tolerance_mm"] = float(tolerance_mm)
-            out["beyond_tolerance"] = np.flatnonzero(self.norm > tolerance_mm).tolist()
+            beyond = np.flatnonzero(self.norm > tolerance_mm)
+            if listed is None:
+                out["beyond_tolerance"] = beyond.tolist()
+            else:
+                shown = worst_points(beyond, self.norm[beyond], listed)
+                out["beyond_tolerance_count"] = int(len(beyond))
+                out["beyond_tolerance"] = shown.tolist()
+                out["beyond_tolerance_complete"] = len(shown) == len(beyond)
         return out
+
+
+def worst_points(indices: np.ndarray, size: np.ndarray, listed: int) -> np.ndarray:
+    """The at most ``listed`` of ``indices`` (k,) with the largest ``size`` (k,) (ties: the
+    first), ascending; all of them when they are that few."""
+    indices = np.asarray(indices)
+    if len(indices) <= listed:
+        return indices
+    if listed <= 0:
+        return indices[:0]
+    keep = np.argsort(-np.asarray(size, float), kind="stable")[:listed]
+    return np.sort(indices[keep])
+
+
+def index_runs(indices: np.ndarray) -> np.ndarray:
+    """(r, 2) ``[first, last]`` (inclusive) of the runs of consecutive values in ascending
+    ``indices`` (k,): the same set, as long as its runs are."""
+    indices = np.asarray(indices, np.int64)
+    if not len(indices):
+        return np.empty((0, 2), np.int64)
+    cut = np.flatnonzero(np.diff(indices) != 1)
+    return np.column_stack([indices[np.r_[0, cut + 1]], indices[np.r_[cut, len(indices) - 1]]])
 
 
 def deviation(T_target: np.ndarray, T_reached: np.ndarray, axes: np.ndarray | None = None) -> Deviation:

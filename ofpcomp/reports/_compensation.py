@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ofpcomp.compensation import DEFAULT_TOLERANCE_MM
-from ofpcomp.compensation import Deviation
+from ofpcomp.compensation import Deviation, index_runs, worst_points
 from ofpcomp.compensation import readback_figures
 from ofpcomp.base import InputError, atomic_open, chunks
 from ofpcomp.reports._model import model_parts, model_summary
@@ -42,7 +42,7 @@ __all__ = [
     "STYLE", "COLORS", "MAX_DRAWN", "Series", "in_user_frame", "magnification", "arc_length",
     "envelope", "decimation_note",
     "figure_paths_3d", "figure_along_path", "figure_histograms", "figure_mesh", "file_digest",
-    "to_jsonable", "write_json", "issue_dicts", "Table", "Section", "write_html_report",
+    "to_jsonable", "write_json", "issue_dicts", "LISTED_POINTS", "POINT_LISTS", "Table", "Section", "write_html_report",
     "stats_table", "compensation_summary", "check_summary", "ReportFiles",
     "write_compensation_report", "write_check_report",
 ]
@@ -91,12 +91,47 @@ def write_json(path: str | os.PathLike, data: dict) -> Path:
     return Path(path)
 
 
+#: most points one list of ``summary.json`` holds (docs/architecture.md "Report folder"): of
+#: more points beyond the tolerance the worst ones, of an issue's the first; the complete lists
+#: are in :data:`POINT_LISTS` then (a 1,000,000-point path all beyond the tolerance listed every
+#: index: 17 MB of JSON)
+LISTED_POINTS = 1000
+#: the file beside ``summary.json`` with the complete lists it cut: ``list,first,last`` rows, the
+#: runs of consecutive 0-based indices (inclusive) of each list named by its key in the summary
+POINT_LISTS = "points.csv"
+
+
 def issue_dicts(issues, allowed=()) -> list[dict]:
-    """Issues as ``{"kind", "blocking", "allowed", "indices" (0-based), "message"}``."""
+    """Issues as ``{"kind", "blocking", "allowed", "count", "indices" (0-based, the first
+    :data:`LISTED_POINTS`), "indices_complete", "message"}``."""
     allowed_ids = {id(i) for i in allowed}
-    return [{"kind": i.kind, "blocking": bool(i.blocking), "allowed": id(i) in allowed_ids,
-             "indices": np.asarray(i.indices, int).tolist(), "message": i.describe()}
-            for i in issues]
+    out = []
+    for i in issues:
+        idx = np.asarray(i.indices, int)
+        out.append({"kind": i.kind, "blocking": bool(i.blocking), "allowed": id(i) in allowed_ids,
+                    "count": int(len(idx)), "indices": idx[:LISTED_POINTS].tolist(),
+                    "indices_complete": len(idx) <= LISTED_POINTS, "message": i.describe()})
+    return out
+
+
+def _cut_lists(lists: dict) -> dict:
+    """The lists (name -> 0-based indices) a summary cuts (longer than :data:`LISTED_POINTS`)."""
+    return {k: np.asarray(v, int) for k, v in lists.items() if len(v) > LISTED_POINTS}
+
+
+def _issue_lists(issues) -> dict:
+    return {f"issues[{j}].indices": i.indices for j, i in enumerate(issues)}
+
+
+def write_point_lists(path: str | os.PathLike, lists: dict) -> Path:
+    """:data:`POINT_LISTS`: ``list,first,last`` (0-based, inclusive) runs of each list
+    (name -> ascending indices), atomically; same lists, same bytes."""
+    rows = ["list,first,last"]
+    for name, idx in lists.items():
+        rows += [f"{name},{a},{b}" for a, b in index_runs(idx).tolist()]
+    with atomic_open(path) as f:
+        f.write("\n".join(rows) + "\n")
+    return Path(path)
 
 
 # --------------------------------------------------------------------------------------- html
@@ -178,11 +213,11 @@ def stats_table(rows: list[tuple[str, Deviation]], tolerance_mm: float | None = 
         header.append(f"points > {tolerance_mm:g} mm")
     body = []
     for label, dev in rows:
-        s = dev.stats(tolerance_mm)
+        s = dev.stats(tolerance_mm, listed=0)
         r = [label, s["mean_mm"], s["median_mm"], s["p95_mm"], s["max_mm"], s["normal_max_mm"],
              s["tangential_max_mm"], s["angle_max_deg"]]
         if tolerance_mm is not None:
-            r.append(len(s["beyond_tolerance"]))
+            r.append(s["beyond_tolerance_count"])
         body.append(r)
     return Table(header, body)
 
@@ -228,8 +263,8 @@ def compensation_summary(job, checked=None, *, tolerance_mm: float = DEFAULT_TOL
         "tool_rotation_deg": float(job.nominal.tool_rotation_deg),
         "solver": comp.solver,
         "tolerance_mm": tol,
-        "deviation": {"uncompensated": job.uncompensated.stats(tol),
-                      "compensated": job.compensated.stats(tol)},
+        "deviation": {"uncompensated": job.uncompensated.stats(tol, LISTED_POINTS),
+                      "compensated": job.compensated.stats(tol, LISTED_POINTS)},
         "residual": {"position_max_mm": res_mm, "rotation_max_deg": res_deg},
         "rounding": None,
         "program": None,
@@ -237,6 +272,7 @@ def compensation_summary(job, checked=None, *, tolerance_mm: float = DEFAULT_TOL
         "warnings": [*job.path.warnings, *job.warnings],
         **model_summary(getattr(job, "model", "geometric"), getattr(job, "selection", None),
                         getattr(job, "residual_region", None)),
+        "point_lists": POINT_LISTS if compensation_point_lists(job, tol) else None,
     }
     if checked is not None:
         w = checked.written
@@ -248,11 +284,24 @@ def compensation_summary(job, checked=None, *, tolerance_mm: float = DEFAULT_TOL
     return out
 
 
+def compensation_point_lists(job, tolerance_mm: float) -> dict:
+    """The lists of :func:`compensation_summary` it cuts: name -> every 0-based index."""
+    return _cut_lists({f"deviation.{k}.beyond_tolerance":
+                       np.flatnonzero(getattr(job, k).norm > tolerance_mm)
+                       for k in ("uncompensated", "compensated")} | _issue_lists(job.issues))
+
+
+def check_point_lists(result) -> dict:
+    """The lists of :func:`check_summary` it cuts: name -> every 0-based index."""
+    return _cut_lists({"beyond_tolerance": result.beyond} | _issue_lists(result.issues))
+
+
 def check_summary(result, *, calibration: str | os.PathLike | None = None) -> dict:
     """Machine-readable figures of a misplacement check (:class:`ofpcomp.compensation._check.CheckResult`).
 
     ``deviation`` holds mean, median, p95, max, normal_max and tangential_max (mm);
-    ``beyond_tolerance`` the 0-based indices of the points beyond the tolerance.
+    ``beyond_tolerance`` the 0-based indices of the points beyond the tolerance (at most
+    :data:`LISTED_POINTS`, the worst; ``beyond_tolerance_complete`` says whether all).
     """
     prog, nominal = result.program, result.nominal
     full = result.deviation.stats()
@@ -277,13 +326,16 @@ def check_summary(result, *, calibration: str | os.PathLike | None = None) -> di
         "axis_tilt_max_deg": result.figures()["axis_tilt_max_deg"],
         "index_base": 0,
         "beyond_tolerance_count": int(len(result.beyond)),
-        "beyond_tolerance": result.beyond.tolist(),
+        "beyond_tolerance": worst_points(result.beyond, result.deviation.norm[result.beyond],
+                                         LISTED_POINTS).tolist(),
+        "beyond_tolerance_complete": len(result.beyond) <= LISTED_POINTS,
         "issues": issue_dicts(result.issues),
         "warnings": [*result.path.warnings, *result.warnings],
         **model_summary(result.model, result.selection, result.residual_region),
         **({} if result.uncertainty is None else {"uncertainty": {
             **result.uncertainty.stats(), "leaves_out": list(result.uncertainty.leaves_out),
             "components_mean_mm": dict(result.uncertainty.components)}}),
+        "point_lists": POINT_LISTS if check_point_lists(result) else None,
     }
 
 
@@ -453,6 +505,8 @@ def write_compensation_report(directory: str | os.PathLike, job, checked=None, *
     sections += [_issue_section(job.issues), Section("Figures", figures=figs)]
     html_path = write_html_report(out, f"Compensation report: {job.path.name or 'path'}",
                                   sections)
+    if summary and doc["point_lists"]:
+        write_point_lists(out / POINT_LISTS, compensation_point_lists(job, tolerance_mm))
     summary_path = write_json(out / "summary.json", doc) if summary else out / "summary.json"
     return ReportFiles(summary_path, html_path, [p for p, _ in figs] + pngs)
 
@@ -492,5 +546,7 @@ def write_check_report(directory: str | os.PathLike, result, *,
         summary["figures"] += [p.name for p in pngs]
     sections += [_issue_section(result.issues), Section("Figures", figures=figs)]
     html_path = write_html_report(out, f"Misplacement check: {name}", sections)
+    if summary["point_lists"]:
+        write_point_lists(out / POINT_LISTS, check_point_lists(result))
     return ReportFiles(write_json(out / "summary.json", summary), html_path,
                        [p for p, _ in figs] + pngs)
