@@ -53,6 +53,16 @@ def test_torque_is_minus_the_gradient_of_the_potential(name, rng):
     assert np.abs(tau[:, 1]).max() > 1000.0  # J2 of a 500 kg arm: kN m
 
 
+def test_torque_of_a_point_is_the_same_alone_or_in_a_batch(robot, mass, rng):
+    """Every point's torque is computed on its own (component rows, no per-batch BLAS call):
+    the same bits whatever the chunk it falls in."""
+    q = robot.random_joints(9, rng)
+    tau = gravity_torque(robot, mass.with_payload(12.0, [5.0, -3.0, 140.0]), q)
+    alone = [gravity_torque(robot, mass.with_payload(12.0, [5.0, -3.0, 140.0]), q[i:i + 1])
+             for i in range(len(q))]
+    assert np.vstack(alone).tobytes() == np.ascontiguousarray(tau).tobytes()
+
+
 def test_torque_of_one_point_mass_by_hand(robot):
     # only the payload, 10 kg 1 m out along the faceplate z; forearm horizontal at q = 0:
     # the payload hangs at x = 150 + 1016 + 175 + 1000 mm from J1 axis, J2 axis at x = 150

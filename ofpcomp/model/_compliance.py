@@ -152,19 +152,47 @@ def gravity_torque(robot: RobotModel, mass: MassModel, q: np.ndarray) -> np.ndar
     Returns
     -------
     (n, 6) float, N m (joint 1 of an upright arm has none)
+
+    Computed on the link frames' rows (component-major (n,) arrays): with gravity along ``-z``
+    only the x and y of each lever arm count, ``tau_i = z_i . (l_i x g) = G (z_iy l_ix -
+    z_ix l_iy)``. Each product and sum is the one a matrix-per-point form (the einsum of the
+    centres of mass, the cumulative moments, np.cross) makes, in its order, so the values are
+    the same to the bit (but for the sign of an exact zero).
     """
-    R, p = Chain(robot).link_frames(q)
-    # first moments (kg mm) of link j (frame j) and the payload (flange frame)
-    com = p[1:] + np.einsum("jnab,jb->jna", R[1:], mass.link_com_mm)  # (6, n, 3)
-    mom = mass.link_mass_kg[:, None, None] * com
-    F = robot.flange
-    pay = p[6] + R[6] @ (F[:3, :3] @ mass.payload_com_mm + F[:3, 3])
-    S = np.cumsum(mom[::-1], axis=0)[::-1] + mass.payload_kg * pay[None]  # S_i: links j >= i
-    M = np.cumsum(mass.link_mass_kg[::-1])[::-1] + mass.payload_kg  # (6,)
-    z, o = R[:6, :, :, 2], p[:6]  # axis of joint i: z of frame i-1
-    lever = S - M[:, None, None] * o  # (6, n, 3) kg mm
-    g = np.array([0.0, 0.0, -G])
-    tau = np.einsum("ina,ina->in", z, np.cross(lever, g)) * M_PER_MM  # N m
+    q = np.atleast_2d(np.asarray(q, float))
+    if q.ndim != 2 or q.shape[1] != 6:
+        raise ValueError(f"joints must have shape (n, 6), got {q.shape}")
+    F = Chain(robot).frame_rows(q)  # (7, 3, 4, n): [R | p] rows of DH frames 0..6
+    c, m = mass.link_com_mm, mass.link_mass_kg
+    fl = robot.flange
+    v = fl[:3, :3] @ mass.payload_com_mm + fl[:3, 3]  # payload centre in DH frame 6
+    M = np.cumsum(m[::-1])[::-1] + mass.payload_kg  # (6,) mass beyond each joint
+    n = q.shape[0]
+    pay = np.empty((2, n))  # the payload's first moment (x, y), kg mm
+    for a in range(2):
+        t = F[6, a, 0] * v[0]
+        t += F[6, a, 1] * v[1]
+        t += F[6, a, 2] * v[2]
+        t += F[6, a, 3]
+        pay[a] = mass.payload_kg * t
+    run, lever, tau = np.empty((2, n)), np.empty((2, n)), np.empty((6, n))
+    for j in range(5, -1, -1):  # link j + 1 (DH frame j + 1); joint j + 1 turns about z of frame j
+        Fj = F[j + 1]
+        for a in range(2):
+            s = Fj[a, 0] * c[j, 0]  # the centre of mass of link j + 1, R c + p
+            s += Fj[a, 1] * c[j, 1]
+            s += Fj[a, 2] * c[j, 2]
+            s = Fj[a, 3] + s
+            s *= m[j]
+            if j == 5:
+                run[a] = s
+            else:
+                run[a] += s  # the links beyond joint j + 1
+            np.add(run[a], pay[a], out=lever[a])
+            lever[a] -= M[j] * F[j, a, 3]  # about the joint's origin
+        t = F[j, 0, 2] * (lever[1] * -G)  # z . (lever x (0, 0, -G))
+        t += F[j, 1, 2] * -(lever[0] * -G)
+        tau[j] = t * M_PER_MM
     return tau.T
 
 

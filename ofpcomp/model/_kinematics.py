@@ -205,6 +205,11 @@ class Chain:
         F = self._stream(q, ("F",), q.shape[1] + 1, self._CT_dh)[1]["F"]
         return F[:, :, :3].transpose(0, 3, 1, 2), F[:, :, 3].transpose(0, 2, 1)
 
+    def frame_rows(self, q: np.ndarray) -> np.ndarray:
+        """(7, 3, 4, n): the rows ``[R | p]`` of DH frames 0..6 (as :meth:`link_frames`,
+        component-major: each entry a contiguous (n,) array) for (n, 6) model joints (rad)."""
+        return self._stream(_check_joints(q), ("F",), 7, self._CT_dh)[1]["F"]
+
     # ---- Jacobians ---------------------------------------------------------------------------
     def joint_jacobian(self, q: np.ndarray):
         """Geometric Jacobian of the tool pose w.r.t. the model joints.
