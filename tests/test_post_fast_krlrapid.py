@@ -269,12 +269,34 @@ def test_rapid_fast_path_agrees_on_split_programs_and_other_tools(monkeypatch, t
     assert got[0] != "error" and len(got[0]["source_line"][1]) == 60
     sub = abb_rapid._Module(w.paths[1])        # a sub-module: its moves are one plain run
     assert [body for body in sub.procs.values()][0][-1][0] is None
-    assert len(sub.moves.target) == w.paths[1].read_text().count("MoveL") \
+    assert len(sub.moves.rows) == w.paths[1].read_text().count("MoveL") \
         + w.paths[1].read_text().count("MoveJ") > 5
     w = _write("abb-rapid", tmp_path, "joint", positions="joint")
     _fast_and_general(monkeypatch, w.paths[0])
     for path in sorted((DATA / "rapid").glob("*.mod")):
         _fast_and_general(monkeypatch, path)
+
+
+def test_rapid_fast_module_keeps_no_text_and_refuses_a_changed_file(tmp_path):
+    """A module read by the fast path keeps arrays, not its lines: a declaration or a move the
+    line reader needs later is read from the file again, and a file changed since its parse is
+    refused naming it."""
+    w = _write("abb-rapid", tmp_path, "split", n=60, max_lines=40)
+    sub = abb_rapid._Module(w.paths[1])
+    assert sub.moves._lines._lines is None and sub.data._lines is sub.moves._lines
+    lines = w.paths[1].read_text().splitlines()
+    line, stmt = sub.moves.statement(0)
+    assert stmt == lines[line - 1].strip().rstrip(";")
+    typ, value, dline = sub.data["P1"]
+    assert typ == "robtarget" and dline == 1 + next(i for i, t in enumerate(lines)
+                                                     if " p1:=" in t)
+    assert value == lines[dline - 1].split(":=", 1)[1].rstrip(";")
+    assert "P1" in sub.data and "P999" not in sub.data and sub.data.get("P999") is None
+    again = abb_rapid._Module(w.paths[1])
+    w.paths[1].write_text(w.paths[1].read_text() + "! edited\n")
+    with pytest.raises(InputError, match="changed while it was read") as e:
+        again.moves.statement(0)
+    assert w.paths[1].name in str(e.value)
 
 
 def test_line_records_finds_whole_lines():

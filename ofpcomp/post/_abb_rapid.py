@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ofpcomp.base import InputError
+from ofpcomp.base import InputError, chunks
 from ofpcomp.post._program import ProgramSpec, WrittenProgram
 from ofpcomp.post._cartesian import (abb_cfx, abb_quadrant_windows, abb_quadrants,
     branch_of_abb_cfx, check_branch_flip, pose_from_parts, quaternion_to_rotation,
@@ -197,10 +197,22 @@ def _pose_text(T: np.ndarray, outer: bool = True) -> list[str]:
 
 def _written_poses(T: np.ndarray) -> np.ndarray:
     """The poses (k, 4, 4) as :func:`_pose_text` writes them (rounded, quaternion normalised
-    as the controller normalises it)."""
-    xyz = fixed_values(T[:, :3, 3], MM_DECIMALS)
-    quat = fixed_values(rotation_to_quaternion(T[:, :3, :3]), QUAT_DECIMALS)
-    return pose_from_parts(xyz, quaternion_to_rotation(quat))
+    as the controller normalises it), chunk by chunk (each pose on its own)."""
+    out = np.empty((len(T), 4, 4))
+    for s in chunks(len(T)):
+        xyz = fixed_values(T[s, :3, 3], MM_DECIMALS)
+        quat = fixed_values(rotation_to_quaternion(T[s, :3, :3]), QUAT_DECIMALS)
+        out[s] = pose_from_parts(xyz, quaternion_to_rotation(quat))
+    return out
+
+
+def _speed_texts(speed: np.ndarray) -> np.ndarray:
+    """(n,) object: the speeddata v_tcp text of every point (:data:`SPEED_DECIMALS`, trailing
+    zeros and point dropped), made once per distinct value (its bits)."""
+    bits = np.ascontiguousarray(speed, dtype=np.float64).view(np.int64)
+    distinct, inverse = np.unique(bits, return_inverse=True)
+    text = fixed_strings(distinct.view(np.float64), SPEED_DECIMALS)
+    return np.array([t.rstrip("0").rstrip(".") for t in text], dtype=object)[inverse.ravel()]
 
 
 def _frame_data(spec: ProgramSpec, name: str) -> tuple[str, str, list[str]]:
@@ -263,8 +275,7 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, max_lines: int) -> 
     tail = f", {tool}\\WObj:={wobj};\n".replace("%", "%%")
 
     user_T_tcp = np.asarray(spec.user_T_tcp, float)
-    v_text = np.array(fixed_strings(speed, SPEED_DECIMALS), dtype=object)
-    v_text = np.array([t.rstrip("0").rstrip(".") for t in v_text.tolist()], dtype=object)
+    v_text = _speed_texts(speed)
     kind = np.where(joint, "MoveJ", "MoveL").astype(object)
 
     def head(mod: str, main: bool) -> list[str]:
@@ -301,7 +312,7 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, max_lines: int) -> 
     texts: dict[Path, str] = {}
     if len(bounds) == 1:
         programs = [name]
-        texts[folder / f"{stem}{suffix}"] = module(name, 0, n, True)
+        texts[folder / f"{stem}{suffix}"] = partial(module, name, 0, n, True)
     else:
         subs = part_names(name, len(bounds), NAME_LEN)
         programs = [name] + subs
@@ -309,8 +320,8 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, max_lines: int) -> 
         texts[folder / f"{stem}{suffix}"] = "\n".join(head(name, True)) + "\n" + (
             f"    PROC main()\n        {name}{ROUTINE_SUFFIX};\n    ENDPROC\n"
             f"    PROC {name}{ROUTINE_SUFFIX}()\n{calls}    ENDPROC\nENDMODULE\n")
-        for (s, e), sub in zip(bounds, subs):
-            texts[folder / f"{sub}{suffix}"] = module(sub, s, e, False)
+        for (s, e), sub in zip(bounds, subs):  # made when written: one module's text at a time
+            texts[folder / f"{sub}{suffix}"] = partial(module, sub, s, e, False)
         warnings.append(f"abb-rapid: {n} points split into {len(bounds)} modules of at most "
                         f"{max(e - s for s, e in bounds)} points, called by "
                         f"{name}{ROUTINE_SUFFIX}")

@@ -73,16 +73,67 @@ def _declaration(raw: str) -> tuple[str, str]:
     return d.group(2).lower(), (d.group(5) or "").strip()
 
 
+class _Lines:
+    """A module file's lines for the rare lookups after its fast parse (a declaration or a move
+    the line reader takes): read again when first asked (a long program's lines are not held
+    through the read), refused if the file changed since it was parsed."""
+
+    def __init__(self, path: Path, lines: list[str]):
+        self.path = path
+        self._stat = _stamp(path)
+        self._lines: list[str] | None = None
+        self.count = len(lines)
+
+    def __getitem__(self, i: int) -> str:
+        if self._lines is None:
+            lines = read_text(self.path)
+            if _stamp(self.path) != self._stat or len(lines) != self.count:
+                raise InputError("the file changed while it was read", file=self.path)
+            self._lines = lines
+        return self._lines[i]
+
+
+def _stamp(path: Path) -> tuple[int, int]:
+    st = path.stat()
+    return st.st_size, st.st_mtime_ns
+
+
+class _Codes:
+    """A column of strings as ``codes`` (k,) int into ``table`` (its distinct strings, in
+    order of first appearance): a long module's moves name few speeds, zones, tools."""
+
+    def __init__(self, strings: list[str]):
+        at = dict.fromkeys(strings)
+        self.table = list(at)
+        at = {t: i for i, t in enumerate(self.table)}
+        self.codes = np.fromiter(map(at.__getitem__, strings), np.int32, count=len(strings))
+
+    def distinct(self, a: int, b: int) -> list[str]:
+        """The distinct strings of rows a..b-1."""
+        return [self.table[c] for c in np.unique(self.codes[a:b]).tolist()]
+
+    def mapped(self, a: int, b: int, value: dict, dtype) -> np.ndarray:
+        """(b - a,) ``value[string]`` of rows a..b-1 (``value`` holds every string there)."""
+        lut = np.array([value.get(t, 0) for t in self.table], dtype=dtype)
+        return lut[self.codes[a:b]]
+
+    def same(self, a: int, b: int) -> bool:
+        """Rows a..b-1 hold one string."""
+        return bool((self.codes[a:b] == self.codes[a]).all())
+
+
 class _ModuleData:
     """A module's data by name (upper case): ``(type, value, line)`` as the line parser gives
     it (``in``, ``[]``, ``get``); robtargets in the writer's layout (:data:`_RT_PLAIN`) also as
-    arrays for the fast path (``rows``, ``values`` (m, 7) x, y, z, q1..q4, ``cf`` (m, 4)
-    cf1, cf4, cf6, cfx), their entries made only when asked for."""
+    arrays for the fast path (``values`` (m, 7) x, y, z, q1..q4, ``cf`` (m, 4) cf1, cf4, cf6,
+    cfx, their names sorted for look-ups), their entries made only when asked for."""
 
     def __init__(self) -> None:
         self.general: dict[str, tuple[str, str, int]] = {}
-        self._row: dict[str, int] = {}
-        self._lines: list[str] = []
+        self._lines: _Lines | None = None
+        self._sorted = np.zeros(0, str)            # plain robtarget names, sorted
+        self._order = np.zeros(0, np.int64)        # their rows
+        self.names = np.zeros(0, str)              # (m,) the names by row
         self.line = np.zeros(0, np.int64)
         self.values = np.zeros((0, 7))
         self.cf = np.zeros((0, 4), np.int64)
@@ -90,53 +141,63 @@ class _ModuleData:
     def __setitem__(self, name: str, entry: tuple[str, str, int]) -> None:
         self.general[name] = entry
 
+    def _row(self, name: str) -> int:
+        i = int(np.searchsorted(self._sorted, name))
+        return int(self._order[i]) if i < len(self._sorted) and self._sorted[i] == name else -1
+
     def __contains__(self, name: str) -> bool:
-        return name in self.general or name in self._row
+        return name in self.general or self._row(name) >= 0
 
     def __getitem__(self, name: str) -> tuple[str, str, int]:
         if name in self.general:
             return self.general[name]
-        i = int(self.line[self._row[name]])
+        r = self._row(name)
+        if r < 0:
+            raise KeyError(name)
+        i = int(self.line[r])
         return _declaration(self._lines[i]) + (i + 1,)
 
     def get(self, name: str, default=None):
         return self[name] if name in self else default
 
-    def add_plain(self, targets: LineRecords, lines: list[str]) -> bool:
-        """Take the plain robtargets; False if a name is declared twice (the line parser then
-        keeps the last, in file order)."""
+    def add_plain(self, targets: LineRecords, lines: _Lines) -> dict[str, int] | None:
+        """Take the plain robtargets: their rows by name (for the caller's look-ups, not
+        kept); None if a name is declared twice (the line parser then keeps the last, in file
+        order)."""
         names = list(map(str.upper, targets.groups[0]))
-        if len(set(names)) != len(names) or not self.general.keys().isdisjoint(names):
-            return False
-        self._row, self._lines, self.line = dict(zip(names, range(len(names)))), lines, \
-            targets.index
+        row = dict(zip(names, range(len(names))))
+        if len(row) != len(names) or not self.general.keys().isdisjoint(names):
+            return None
+        self._lines, self.line = lines, targets.index
         if names:
+            self.names = np.array(names)
+            self._order = np.argsort(self.names, kind="stable")
+            self._sorted = self.names[self._order]
             self.values = np.column_stack([float_column(targets.groups[1 + j])
                                            for j in range(7)])
             self.cf = np.column_stack([np.fromiter(map(int, targets.groups[8 + j]), np.int64,
                                                    count=len(names)) for j in range(4)])
-        return True
-
-    def rows(self, names: list[str]) -> np.ndarray:
-        """(k,) int rows of plain robtargets ``names`` (upper case; -1: not one of them)."""
-        return np.fromiter(map(self._row.get, names, [-1] * len(names)), dtype=np.int64,
-                           count=len(names))
+        return row
 
 
 class _PlainMoves:
     """The moves of a module in the writer's layout (:data:`_MOVE_PLAIN`) as columns:
-    ``index`` (k,) 0-based lines, ``word``, ``target`` (upper case), ``speed``, ``zone``,
-    ``tool``, ``wobj`` (k,) lists."""
+    ``index`` (k,) 0-based lines, ``movel`` (k,) bool (MoveL, else MoveJ), ``rows`` (k,) int
+    their targets' rows among the module's plain robtargets (-1: another target), ``speed``,
+    ``zone``, ``tool``, ``wobj`` (:class:`_Codes`)."""
 
-    def __init__(self, moves: LineRecords | None, lines: list[str] | None = None):
-        self._lines = lines or []
+    def __init__(self, moves: LineRecords | None, lines: _Lines | None = None,
+                 row: dict[str, int] | None = None):
+        self._lines = lines
         if moves is None:
-            self.index = np.zeros(0, np.int64)
-            self.word = self.target = self.speed = self.zone = self.tool = self.wobj = []
-            return
+            moves = LineRecords(_MOVE_PLAIN, [])
         self.index = moves.index
-        self.word, target, self.speed, self.zone, self.tool, self.wobj = moves.groups
-        self.target = list(map(str.upper, target))
+        word, target, speed, zone, tool, wobj = moves.groups
+        self.movel = np.array(word, dtype=object) == "MoveL"
+        row = row or {}
+        self.rows = np.fromiter(map(row.get, map(str.upper, target), [-1] * len(target)),
+                                dtype=np.int64, count=len(target))
+        self.speed, self.zone, self.tool, self.wobj = map(_Codes, (speed, zone, tool, wobj))
 
     def statement(self, k: int) -> tuple[int, str]:
         """``(line, statement)`` of move k as the line parser gives it."""
@@ -167,12 +228,12 @@ class _Module:
         """Robtarget declarations and moves in the writer's layout in one pass each, the other
         lines by :meth:`_parse`; False (the caller parses every line) where that would not be
         what the line parser does: an S4C header, a name declared twice, a plain line inside
-        an open statement or a move outside a routine."""
+        an open statement or a move outside a routine. What is kept of the plain lines is
+        arrays (numbers, codes, rows), not their text."""
         if lines and lines[0].strip() == "%%%":
             return False
         targets = LineRecords(_RT_PLAIN, lines)
         moves = LineRecords(_MOVE_PLAIN, lines, targets.others)
-        self.moves = _PlainMoves(moves, lines)
         state = {"current": None, "buf": "", "start": 0}
         done, prev = 0, -1
         for i in moves.others + [len(lines)]:
@@ -189,8 +250,11 @@ class _Module:
             if i < len(lines):
                 self._parse(lines, [i], state)
             prev = i
-        if not self.data.add_plain(targets, lines):
+        kept = _Lines(self.path, lines)
+        row = self.data.add_plain(targets, kept)
+        if row is None:
             return False
+        self.moves = _PlainMoves(moves, kept, row)
         self._finish()
         return True
 
@@ -640,11 +704,10 @@ def read(path: str | os.PathLike) -> ReadProgram:
         line reader: a target that is not a plain robtarget of the module or is assigned, a
         value out of range, tools or work objects that change, a speed that warns or fails."""
         mv = mod.moves
-        names = mv.target[a:b]
-        if data.assigned and not data.assigned.keys().isdisjoint(names):
-            return False
-        rows = mod.data.rows(names)
+        rows = mv.rows[a:b]
         if (rows < 0).any():
+            return False
+        if data.assigned and not data.assigned.keys().isdisjoint(mod.data.names[rows].tolist()):
             return False
         v, cf = mod.data.values[rows], mod.data.cf[rows]
         w, x, y, z = v[:, 3], v[:, 4], v[:, 5], v[:, 6]
@@ -654,9 +717,9 @@ def read(path: str | os.PathLike) -> ReadProgram:
                 and (np.abs(cf[:, :3]) <= MAX_QUADRANT).all()
                 and ((cf[:, 3] >= 0) & (cf[:, 3] <= 7)).all()):
             return False
-        tool, wobj = mv.tool[a], mv.wobj[a]
-        if mv.tool[a:b].count(tool) != b - a or mv.wobj[a:b].count(wobj) != b - a:
+        if not (mv.tool.same(a, b) and mv.wobj.same(a, b)):
             return False
+        tool, wobj = mv.tool.distinct(a, a + 1)[0], mv.wobj.distinct(a, a + 1)[0]
         names_tw = (tool.upper(), wobj.upper())
         if "cart_frames" in rec.meta and names_tw != rec.meta["cart_frames"][:2]:
             return False
@@ -664,23 +727,21 @@ def read(path: str | os.PathLike) -> ReadProgram:
         quiet = PointRecorder()             # speeds and zones of the names, without side effects
         try:
             speed_of = {k: _speed_of(data, mod, k, int(lines_1[0]), quiet)
-                        for k in set(mv.speed[a:b])}
+                        for k in mv.speed.distinct(a, b)}
         except InputError:
             return False
         if quiet.warnings:
             return False
-        fine_of = {k: _fine(data, mod, k) for k in set(mv.zone[a:b])}
+        fine_of = {k: _fine(data, mod, k) for k in mv.zone.distinct(a, b)}
         # what the line reader does at the first Cartesian move, then all points at once
         rec.meta.setdefault("cart_frames", names_tw + (mod.path, int(lines_1[0])))
         if "frames_T" not in rec.meta:
             rec.meta["frames_T"] = _frames(data, mod, tool, wobj, int(lines_1[0]), rec)
         rec.meta.setdefault("tool", (tool, wobj))
         k = b - a
-        rec.add_many(np.full((k, 6), np.nan),
-                     np.fromiter(map(speed_of.get, mv.speed[a:b]), np.float64, count=k),
-                     np.full(k, "mm/s"),
-                     np.fromiter(map(fine_of.get, mv.zone[a:b]), bool, count=k),
-                     choose(np.array(mv.word[a:b], dtype=object) == "MoveL", "MoveL", "MoveJ"),
+        rec.add_many(np.full((k, 6), np.nan), mv.speed.mapped(a, b, speed_of, np.float64),
+                     np.full(k, "mm/s"), mv.zone.mapped(a, b, fine_of, bool),
+                     choose(mv.movel[a:b], "MoveL", "MoveJ"),
                      fidx, lines_1, poses=_quaternion_poses(v), branch=_CFX_BRANCH_ARRAY[cf[:, 3]],
                      window=abb_quadrant_windows(cf[:, :3]))
         return True
