@@ -292,6 +292,48 @@ def test_csv_bulk_rows_agree_with_the_row_reader(monkeypatch, tmp_path):
         "header_only"}
 
 
+def _write_bytes(path: Path, data: bytes) -> Path:
+    path.write_bytes(data)
+    return path
+
+
+def test_byte_lines_are_the_lines_splitlines_gives(monkeypatch, tmp_path):
+    """``text_lines``: an ASCII text with \\n breaks only is kept as its bytes (ByteLines),
+    any other as the list; both are ``read_text``'s lines, sliced, indexed and iterated across
+    block boundaries; the CSV reader gives the same through either."""
+    from ofpcomp.post import _common
+    from ofpcomp.post import _csv as program_csv
+
+    monkeypatch.setattr(_common.ByteLines, "BLOCK", 3)
+    rng = np.random.default_rng(3)
+    texts = ["", "\n", "\n\n", "a", "a\n", "a\nb", "\na\n\nb\n\n", "x,1\n" * 7 + "y"]
+    texts += ["".join(rng.choice(list("ab,1\n "), int(k))) for k in rng.integers(0, 40, 200)]
+    for text in texts:
+        got = _common.text_lines(text.encode())
+        assert isinstance(got, _common.ByteLines)
+        want = _common.read_text(_write_bytes(tmp_path / "t.txt", text.encode()))
+        assert want == text.splitlines() and len(got) == len(want) and list(got) == want and [got[i] for i in
+                                                                range(len(want))] == want
+        for a, b in ((0, None), (1, None), (2, 5), (-3, None), (4, 2)):
+            assert list(got[a:b]) == want[a:b]
+        assert list(got[1:][1:]) == want[1:][1:] and got[::2] == want[::2]
+    for text in ("a\r\nb", "a\rb\n", "a\x0bb", "a\x1cb", "\ufeffa\nb", "\u00e9\nb", "a\x85b"):
+        got = _common.text_lines(text.encode())
+        assert not isinstance(got, _common.ByteLines) and got == _common.read_text(
+            _write_bytes(tmp_path / "t.txt", text.encode()))
+    out = write_program("csv", rng.uniform(-2, 2, (20, 6)), ProgramSpec(), tmp_path / "p.csv")
+    text = out.paths[0].read_text()
+    head, *rows = text.splitlines()
+    for k, variant in enumerate([text, text.replace(rows[4], "# c\n" + rows[4]),
+                                 text.replace(rows[9], rows[9] + ",1"), head + "\n"]):
+        path = tmp_path / f"v{k}.csv"
+        path.write_text(variant)
+        seen = _outcome(path)
+        with monkeypatch.context() as m:
+            m.setattr(program_csv, "text_lines", _common._lines_of)
+            assert _outcome(path) == seen, k
+
+
 # ----------------------------------------------------------------------------------------------
 # FANUC reader: the column-wise path of joint records in this writer's layout
 

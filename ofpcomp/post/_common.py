@@ -679,21 +679,76 @@ def read_text(path: str | os.PathLike) -> list[str]:
     UTF-8 (a byte-order mark is dropped), else latin-1 (never fails); a missing file raises
     :class:`~ofpcomp.base._errors.InputError`.
     """
+    return _lines_of(read_bytes(path))
+
+
+def read_bytes(path: str | os.PathLike) -> bytes:
+    """The bytes of a program file; InputError (missing, a folder, unreadable) naming it."""
     p = Path(path)
     try:
-        data = p.read_bytes()
+        return p.read_bytes()
     except FileNotFoundError as exc:
         raise InputError("file not found", file=p) from exc
     except IsADirectoryError as exc:
         raise InputError("expected a program file, got a folder", file=p) from exc
     except OSError as exc:
         raise InputError(f"cannot read file: {exc.strerror}", file=p) from exc
+
+
+def _lines_of(data: bytes) -> list[str]:
+    """:func:`read_text`'s lines of a file's bytes."""
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:
         text = data.decode("latin-1")
     del data  # a long program's bytes let go before its lines are made beside its text
     return text.splitlines()
+
+
+def text_lines(data: bytes) -> Sequence[str]:
+    """:func:`read_text`'s lines of a file's bytes: a :class:`ByteLines` (no str per line) for
+    ASCII text with ``\n`` line breaks only, else the list."""
+    return ByteLines(data) if data.isascii() and not _OTHER_BREAKS.search(data) else \
+        _lines_of(data)
+
+
+#: line breaks ``str.splitlines`` knows besides ``\n`` in ASCII text (a text holding none of
+#: them, nor a non-ASCII byte, has exactly its ``\n``-separated lines)
+_OTHER_BREAKS = re.compile(rb"[\r\x0b\x0c\x1c-\x1e]")
+
+
+class ByteLines(Sequence):
+    """The lines of an ASCII text with ``\\n`` line breaks only, kept as its bytes and the
+    offsets of its lines (16 bytes a line, no str per line): ``len``, ``lines[i]`` (a str),
+    ``lines[a:b]`` (a ByteLines sharing the bytes) and iteration (the strs, a block at a time)
+    give what the list ``text.splitlines()`` gives."""
+
+    BLOCK = 4096
+
+    def __init__(self, data: bytes, starts: np.ndarray | None = None,
+                 ends: np.ndarray | None = None):
+        self.data = data
+        if starts is None or ends is None:
+            nl = np.flatnonzero(np.frombuffer(data, np.uint8) == 10)
+            starts, ends = np.r_[0, nl + 1], np.r_[nl, len(data)]
+            if not data or data.endswith(b"\n"):   # splitlines makes no empty last line
+                starts, ends = starts[:-1], ends[:-1]
+        self.starts, self.ends = starts, ends
+
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            if i.step not in (None, 1):
+                return list(self)[i]
+            return ByteLines(self.data, self.starts[i], self.ends[i])
+        return self.data[self.starts[i]:self.ends[i]].decode("ascii")
+
+    def __iter__(self):
+        for s in range(0, len(self), self.BLOCK):
+            e = min(s + self.BLOCK, len(self))
+            yield from self.data[self.starts[s]:self.ends[e - 1]].decode("ascii").split("\n")
 
 
 def find_sibling(folder: Path, stem: str, suffixes: Sequence[str]) -> Path | None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ import numpy as np
 from ofpcomp.base import InputError, chunks, write_files
 from ofpcomp.post._program import PointRecorder, ProgramSpec, ReadProgram, WrittenProgram
 from ofpcomp.post._common import (NUMBER, fixed_strings, fixed_values,
-    output_location, read_text, render_records, sanitize_name, writer_settings)
+    output_location, read_bytes, render_records, sanitize_name, text_lines, writer_settings)
 
 KEY = "csv"
 SUFFIXES = (".csv", ".CSV")
@@ -113,7 +114,7 @@ def _plain_cells(part: list[str], text: str, ncols: int) -> np.ndarray | None:
     return cells if cells.shape == (len(part), ncols) else None
 
 
-def _fast_rows(rows: list[str], ncols: int, cols_j: list[int],
+def _fast_rows(rows: Sequence[str], ncols: int, cols_j: list[int],
                cols_t: list[int] | None) -> tuple[np.ndarray, np.ndarray | None] | None:
     """All data rows at once: (n, 6) joints and (n, 6) targets (None without targets), or None
     if any row needs the row-by-row reader (blank or ``#`` lines, ignored columns, a cell that
@@ -124,8 +125,8 @@ def _fast_rows(rows: list[str], ncols: int, cols_j: list[int],
         return None
     joints = np.empty((len(rows), 6))
     targets = np.empty((len(rows), 6)) if cols_t else None
-    for sl in chunks(len(rows)):  # a long file's strings are parsed one chunk at a time
-        part = rows[sl]
+    for sl in chunks(len(rows)):  # a long file's strings are made one chunk at a time
+        part = list(rows[sl])
         if not _NUMBER_TEXT.fullmatch(text := ",".join(part)):
             return None
         if list(map(str.count, part, [","] * len(part))).count(ncols - 1) != len(part) or \
@@ -159,7 +160,7 @@ def read(path: str | os.PathLike) -> ReadProgram:
         ``joints_deg`` (n, 6); ``targets_xyzwpr`` (n, 6) if all six target columns are there.
     """
     p = Path(path)
-    lines = read_text(p)
+    lines = text_lines(read_bytes(p))   # a plain file's lines kept as its bytes (no str a line)
     rec = PointRecorder()
     fidx = rec.file_index(p)
     header: list[str] | None = None
