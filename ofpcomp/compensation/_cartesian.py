@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ofpcomp.base import InputError, SafetyError, chunks, invert
+from ofpcomp.base import InputError, SafetyError, chunks, invert, release_freed_memory
 from ofpcomp.compensation._deviation import Deviation, deviation
 from ofpcomp.compensation._limits import SPEED_UNITS_MM_S, WHOLE_SPEED_UNITS
 from ofpcomp.model import Chain, branch_index, ik_config, pose_error, refine
@@ -331,11 +331,13 @@ def prove_cartesian(job, read, feed_mm_s: np.ndarray, fk_real, judged: np.ndarra
     where = read.files[0] if read.files else None
     base_T_user, flange_T_tcp, frames = program_frames(read, cell.base_T_user, cell.flange_T_tcp)
     J, res = program_positions(robot, read, base_T_user, flange_T_tcp)
+    release_freed_memory()  # the IK's chunk temporaries (ofpcomp.base.release_freed_memory)
     if res is not None and not res.ok.all():
         raise SafetyError("the controller's IK of the written positions in their written "
                           f"configuration refuses {res.refused()}", file=where)
     J32 = J if res is None else float32_joints(robot, read, base_T_user, flange_T_tcp, J, res)
     del res
+    release_freed_memory()  # the float32 step's
     J_comp = job.controller_joints_deg
     jerr = np.abs(J - J_comp).max(axis=1)
     if not (jerr <= JOINT_TOLERANCE_DEG).all():
