@@ -88,7 +88,12 @@ def test_param_jacobian_mask_selects_columns(robot, rng):
     q = rng.uniform(-3, 3, (5, 6))
     mask = np.zeros(N_FULL, bool)
     mask[[0, 7, 25, 33, 40]] = True
-    np.testing.assert_array_equal(chain.param_jacobian(q, mask)[1], chain.param_jacobian(q)[1][:, :, mask])
+    full = chain.param_jacobian(q)[1]
+    np.testing.assert_array_equal(chain.param_jacobian(q, mask)[1], full[:, :, mask])
+    for _ in range(6):  # only the asked columns are computed: each the bits of the full one's
+        mask = rng.random(N_FULL) < 0.4
+        assert chain.param_jacobian(q, mask)[1].tobytes() == \
+            np.ascontiguousarray(full[:, :, mask]).tobytes()
 
 
 def test_pose_error_is_zero_on_identity_and_exact_for_rotation(robot, rng):

@@ -154,16 +154,27 @@ class Observer:
 
     def add(self, Jt: np.ndarray) -> None:
         """Take in one chunk's (m, 6, len(names)) chain Jacobian."""
-        if not len(Jt):
+        self.add_columns(lambda n: Jt[:, :, self.names.index(n)], len(Jt))
+
+    def add_columns(self, column, m: int) -> None:
+        """Take in one chunk of ``m`` points by its columns: ``column(name)`` -> (m, 6), or None
+        for a zero column (:func:`~ofpcomp.calibration._uncertainty.chain_columns`)."""
+        if not m:
             return
-        C = Jt[:, :, [i for _, i, _, _ in self._found]]  # (m, 6, f)
+        zero = np.zeros((m, 6))
+        C = np.stack([zero if (c := column(self.names[i])) is None else c
+                      for _, i, _, _ in self._found], axis=2)  # (m, 6, f)
         self._column = np.maximum(self._column, np.stack([np.abs(C[:, :3]).max(axis=(0, 1)),
                                                           np.abs(C[:, 3:]).max(axis=(0, 1))],
                                                          axis=1))
         for j, (_, _, v, gauge) in enumerate(self._found):
             if not gauge:  # only its own column counts (result)
                 continue
-            move = Jt @ v  # (m, 6)
+            move = np.zeros((m, 6))  # J @ v, column by column in the names' order
+            for name, vk in zip(self.names, v):
+                c = column(name) if vk else None
+                if c is not None:
+                    move += vk * c
             self._along[j] = np.maximum(self._along[j],
                                         (np.linalg.norm(move[:, :3], axis=1).max(),
                                          np.linalg.norm(move[:, 3:], axis=1).max()))

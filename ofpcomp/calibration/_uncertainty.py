@@ -217,32 +217,51 @@ def chain_jacobian(robot: RobotModel, calibration, geometry: Geometry, q: np.nda
     return T, J
 
 
-def chain_jacobians(robot: RobotModel, calibration, geometry: Geometry, q: np.ndarray,
-                    name_sets, frame_measured: bool, tool_sensitivity: dict | None):
-    """:func:`chain_jacobian` over several parameter lists from one pass of the chain's
-    parameter Jacobian (its columns do not depend on which are asked for): (T (n, 4, 4),
-    [J (n, 6, len(names)) per list]), each J the same bytes as :func:`chain_jacobian` of its
-    list."""
+def chain_columns(robot: RobotModel, calibration, geometry: Geometry, q: np.ndarray, names,
+                  frame_measured: bool, tool_sensitivity: dict | None):
+    """One pass of the chain's parameter Jacobian for the calibration parameters ``names``
+    (as :func:`chain_jacobian`, without making its (n, 6, len(names)) array).
+
+    Returns
+    -------
+    T : (n, 4, 4) ``meas_T_tcp``
+    column : ``column(name)`` -> (n, 6) the Jacobian's column of that parameter (a view), or
+        None where the TCP does not move with it (a zero column of :func:`chain_jacobian`)
+    """
     g = Geometry(geometry.dh, calibration.measurement_frame, geometry.tool)
-    sets = [list(names) for names in name_sets]
     mask = np.zeros(N_FULL, bool)
-    for n in {n for names in sets for n in names}:
+    for n in set(names):
         if n in NAMES[:30] or (frame_measured and n in NAMES[30:36]):
             mask[NAMES.index(n)] = True
-    T, Jm = Chain(robot, g).param_jacobian(q, mask)
+    T, Jm = Chain(robot, g).param_jacobian(q, mask)  # its columns do not depend on the mask
     col = {NAMES[i]: c for c, i in enumerate(np.flatnonzero(mask))}
-    R_fl = T[:, :3, :3] @ g.tool_matrix[:3, :3].T if tool_sensitivity else None
+    tool = tool_sensitivity or {}
+    R_fl = T[:, :3, :3] @ g.tool_matrix[:3, :3].T if tool else None
+
+    def column(n):
+        if n in tool:  # the tool fitted onto the reflectors moves with it
+            d = np.asarray(tool[n], float)
+            return np.concatenate([R_fl @ d[:3], R_fl @ d[3:]], axis=1)
+        return Jm[:, :, col[n]] if n in col else None
+
+    return T, column
+
+
+def chain_jacobians(robot: RobotModel, calibration, geometry: Geometry, q: np.ndarray,
+                    name_sets, frame_measured: bool, tool_sensitivity: dict | None):
+    """:func:`chain_jacobian` over several parameter lists from one pass (:func:`chain_columns`):
+    (T (n, 4, 4), [J (n, 6, len(names)) per list]), each J the same bytes as
+    :func:`chain_jacobian` of its list."""
+    sets = [list(names) for names in name_sets]
+    T, column = chain_columns(robot, calibration, geometry, q, [n for s in sets for n in s],
+                              frame_measured, tool_sensitivity)
     out = []
     for names in sets:
         J = np.zeros((len(T), 6, len(names)))
-        for j, n in enumerate(names):  # each name's column: in NAMES order as one pass gives it
-            if n in col:
-                J[:, :, j] = Jm[:, :, col[n]]
-        for n, d in (tool_sensitivity or {}).items():
-            if n in names:
-                d = np.asarray(d, float)
-                J[:, :3, names.index(n)] = R_fl @ d[:3]
-                J[:, 3:, names.index(n)] = R_fl @ d[3:]
+        for j, n in enumerate(names):
+            c = column(n)
+            if c is not None:
+                J[:, :, j] = c
         out.append(J)
     return T, out
 
@@ -273,13 +292,18 @@ def chain_uncertainty(robot: RobotModel, calibration, geometry: Geometry, q: np.
     R = xyzwpr_to_matrix(calibration.measurement_frame)[:3, :3].T  # base_R_meas
     out = _empty(n, leaves_out=list(leaves_out))
     sigma = {"parameters": np.empty(n), **({} if workpiece is None else {"workpiece": np.empty(n)})}
-    sets = [names] if observe is None else [names, observe.names]
+    every = list(names) if observe is None else [*names, *observe.names]
     for sl in chunks(n, share=UNCERTAINTY_SHARE):  # the (m, 6, k) Jacobian of one chunk at a time
-        T, Js = chain_jacobians(robot, calibration, geometry, q[sl], sets, frame_measured,
-                                tool_sensitivity)
-        if observe is not None:
-            observe.add(Js[1])
-        J = Js[0][:, :3]  # the position on the part
+        T, column = chain_columns(robot, calibration, geometry, q[sl], every, frame_measured,
+                                  tool_sensitivity)
+        if observe is not None:  # its columns, without a Jacobian array of its own
+            observe.add_columns(column, len(T))
+        J = np.zeros((len(T), 6, len(names)))  # as chain_jacobian makes it
+        for j, name in enumerate(names):
+            c = column(name)
+            if c is not None:
+                J[:, :, j] = c
+        J = J[:, :3]  # the position on the part
         S = J @ C @ J.transpose(0, 2, 1)
         sigma["parameters"][sl] = np.sqrt(np.maximum(np.trace(S, axis1=1, axis2=2), 0))
         if workpiece is not None:

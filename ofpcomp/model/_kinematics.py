@@ -270,21 +270,25 @@ class Chain:
         """
         T, fr = self.frames(q)
         n = len(T)
-        cols = np.zeros((N_FULL, 6, n))
-        self._base_columns(fr, T[:, :3, 3].T, np.ones(N_POINT_BASE, bool), cols[:, :3])
-        cols[0:6, 3:] = fr["z"]
-        cols[18:24, 3:] = fr["x"]
-        cols[24:30, 3:] = fr["y"]
-        cols[33:36, 3:] = _wpr_axes(*self.geometry.base[3:]).T[:, :, None]
+        sel = np.ones(N_FULL, bool) if mask is None else np.asarray(mask, bool)
+        row = np.cumsum(sel) - 1  # each selected parameter's column in the result
+        cols = np.zeros((int(sel.sum()), 6, n))  # only the columns asked for are computed
+        self._base_columns(fr, T[:, :3, 3].T, sel[:N_POINT_BASE], cols[:, :3])
+        for first, kind in ((0, "z"), (18, "x"), (24, "y")):  # turns about z, x, y of frame i
+            js = np.flatnonzero(sel[first:first + 6])
+            cols[row[first + js], 3:] = fr[kind][js]
+        cs = np.flatnonzero(sel[33:36])
+        cols[row[33 + cs], 3:] = _wpr_axes(*self.geometry.base[3:]).T[cs][:, :, None]
         # tool: translation along flange axes; rotations about flange-expressed wpr axes
-        R_tool = self.geometry.tool_matrix[:3, :3]
-        R_fl = T[:, :3, :3] @ R_tool.T  # (n, 3, 3) flange rotation in meas frame
-        tax = _wpr_axes(*self.geometry.tool[3:])
-        for k in range(3):
-            cols[36 + k, :3] = R_fl[:, :, k].T
-            cols[39 + k, 3:] = (R_fl @ tax[:, k]).T
-        if mask is not None:
-            cols = cols[np.asarray(mask, bool)]
+        if sel[36:42].any():
+            R_tool = self.geometry.tool_matrix[:3, :3]
+            R_fl = T[:, :3, :3] @ R_tool.T  # (n, 3, 3) flange rotation in meas frame
+            tax = _wpr_axes(*self.geometry.tool[3:])
+            for k in range(3):
+                if sel[36 + k]:
+                    cols[row[36 + k], :3] = R_fl[:, :, k].T
+                if sel[39 + k]:
+                    cols[row[39 + k], 3:] = (R_fl @ tax[:, k]).T
         return T, cols.transpose(2, 1, 0)
 
     def point_jacobian(self, q: np.ndarray, offsets: np.ndarray, target: np.ndarray | None = None):
