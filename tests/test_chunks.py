@@ -243,3 +243,21 @@ def test_release_freed_memory_finds_glibc_malloc_trim():
     release_freed_memory()
     if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
         assert chunking._TRIM[0] is not None
+
+
+def test_release_freed_memory_is_a_no_op_without_malloc_trim(monkeypatch):
+    """Where the process has no C-library handle (Windows: ``CDLL(None)`` is a TypeError) or no
+    ``malloc_trim`` (macOS, musl), the trim is a no-op, not an error."""
+    import ctypes
+    import ofpcomp.base._chunks as chunking
+
+    class NoTrim:
+        def __init__(self, name):
+            if name is None and error is TypeError:
+                raise TypeError("LoadLibrary() argument 1 must be str, not None")
+
+    for error in (TypeError, AttributeError):
+        monkeypatch.setattr(chunking, "_TRIM", [])
+        monkeypatch.setattr(ctypes, "CDLL", NoTrim)
+        chunking.release_freed_memory()
+        assert chunking._TRIM == [None]

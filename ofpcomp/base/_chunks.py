@@ -51,9 +51,10 @@ def release_freed_memory() -> None:
     frees nothing that is in use and changes no result."""
     if not _TRIM:
         import ctypes
-        try:  # the process's own symbols: the C library it runs on
+        try:  # the process's own symbols: the C library it runs on (Windows: no such handle,
+            # a TypeError; macOS and musl: no malloc_trim, an AttributeError)
             _TRIM.append(ctypes.CDLL(None).malloc_trim)
-        except (OSError, AttributeError):
+        except (OSError, AttributeError, TypeError):
             _TRIM.append(None)
     if _TRIM[0] is not None:
         _TRIM[0](0)
