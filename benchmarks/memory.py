@@ -45,7 +45,8 @@ controller degrees: one arm configuration).
 compliance block (``ofpcomp simulate --compliance`` + ``ofpcomp calibrate --compliance --model
 compliance``, made once by the parent), so the TCP uncertainty along the path
 (:func:`ofpcomp.calibration.chain_uncertainty`, a (n, 6, k) parameter Jacobian) and the compliant
-model (``loaded(q)``) run at every point (simulated for the cell's robot: ``--robot``).
+model (``loaded(q)``) run at every point (simulated for the cell's robot, which needs a
+``[mass]`` table: the default and ur10 cells; the ABB and KUKA robot files have none).
 
 ``peak_rss_mb`` is the child's ``ru_maxrss`` (``getrusage(RUSAGE_CHILDREN)`` of a fresh child per
 run, the high-water mark of its resident set, interpreter and imports included), ``wall_s`` the
@@ -160,8 +161,11 @@ def write_calibration(tmp: Path, robot: str) -> Path:
                   "0.02", "--robot", robot],
                  ["calibrate", str(tmp / "sim" / "measurements_cal.csv"), "-o",
                   str(tmp / "cal.json"), "--compliance", "--model", "compliance"]):
-        subprocess.run([sys.executable, "-m", "ofpcomp", *args], check=True, env=env,
-                       capture_output=True)
+        r = subprocess.run([sys.executable, "-m", "ofpcomp", *args], env=env,
+                           capture_output=True, text=True)
+        if r.returncode:  # e.g. a robot without a [mass] table has no compliance to simulate
+            sys.exit(f"--covariance: ofpcomp {args[0]} failed: "
+                     f"{(r.stderr.strip().splitlines() or [''])[-1]}")
     return tmp / "cal.json"
 
 
