@@ -234,6 +234,33 @@ def test_polish_refines_only_the_rows_off_the_tolerance():
     assert np.abs(got - ref).max() < 1e-13 and np.abs(got[::3] - q[::3]).max() < 1e-10
 
 
+
+@pytest.mark.parametrize("name,mask", [("fanuc_m710ic50", 0), ("fanuc_r2000ic165f", 0),
+                                       ("kuka_kr120r2500pro", 1), ("abb_irb6640_185_280", 1),
+                                       ("ur10", 0)])
+def test_the_formula_branch_tried_first_is_the_one_of_the_label(name, mask):
+    """On every reachable branch of random poses the closed form's branch k carries the label
+    k ^ formula_mask (KUKA and ABB: the wrist bit the other way), so ``_pick`` finds nearly every
+    solution in its first branch; what it gives is what solving all eight gives (``_pick_all``),
+    bit for bit, random and kept (-1) branches included."""
+    import ofpcomp.model._ik_config as ikc
+    from ofpcomp.model._ik import nominal_branches
+    robot = load_robot(name)
+    assert ikc.formula_mask(robot) == mask
+    rng = np.random.default_rng(4)
+    q = rng.uniform(robot.lower, robot.upper, (3000, 6))
+    T = fk(robot, q) @ np.linalg.inv(robot.flange)
+    br = nominal_branches(robot, T)
+    label = branch_index(robot, np.nan_to_num(br.q))
+    assert ((np.arange(8)[None] ^ label)[br.reachable] == mask).mean() > 0.999
+    b = branch_index(robot, q)
+    b[::5] = rng.integers(0, 8, len(b[::5]))
+    got, found = ikc._pick(robot, T, b)
+    want, found_all = ikc._pick_all(robot, T, b)
+    assert np.array_equal(found, found_all) and found.mean() > 0.5
+    assert np.array_equal(got[found], want[found])
+
+
 # ---- item 2: the Cartesian targets of a compensation job --------------------------------------
 
 def _windows_of(robot_name, J):
