@@ -238,11 +238,11 @@ def test_polish_refines_only_the_rows_off_the_tolerance():
 @pytest.mark.parametrize("name,mask", [("fanuc_m710ic50", 0), ("fanuc_r2000ic165f", 0),
                                        ("kuka_kr120r2500pro", 1), ("abb_irb6640_185_280", 1),
                                        ("ur10", 0)])
-def test_the_formula_branch_tried_first_is_the_one_of_the_label(name, mask):
+def test_the_formula_branch_tried_first_is_the_one_of_the_label(name, mask, monkeypatch):
     """On every reachable branch of random poses the closed form's branch k carries the label
     k ^ formula_mask (KUKA and ABB: the wrist bit the other way), so ``_pick`` finds nearly every
-    solution in its first branch; what it gives is what solving all eight gives (``_pick_all``),
-    bit for bit, random and kept (-1) branches included."""
+    solution in its first branch (few rows go on to all eight); what it gives is what solving
+    all eight gives (``_pick_all``), bit for bit, random branches included."""
     import ofpcomp.model._ik_config as ikc
     from ofpcomp.model._ik import nominal_branches
     robot = load_robot(name)
@@ -255,7 +255,18 @@ def test_the_formula_branch_tried_first_is_the_one_of_the_label(name, mask):
     assert ((np.arange(8)[None] ^ label)[br.reachable] == mask).mean() > 0.999
     b = branch_index(robot, q)
     b[::5] = rng.integers(0, 8, len(b[::5]))
+    fallback = []
+    pick_all = ikc._pick_all
+
+    def counted(robot, T, b, polish=True):
+        fallback.append(len(T))
+        return pick_all(robot, T, b, polish)
+
+    monkeypatch.setattr(ikc, "_pick_all", counted)
     got, found = ikc._pick(robot, T, b)
+    monkeypatch.undo()
+    # the rows that fall back: those with no solution in their branch (out of reach), no more
+    assert sum(fallback) <= (~found).sum() + 3
     want, found_all = ikc._pick_all(robot, T, b)
     assert np.array_equal(found, found_all) and found.mean() > 0.5
     assert np.array_equal(got[found], want[found])
