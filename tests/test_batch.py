@@ -391,3 +391,26 @@ def test_figures_give_the_full_report_per_input(tmp_path):
         html = (out / r.report).with_name("report.html").read_text()
         assert ".ofpcomp-stage" not in html and str(tmp_path) not in html
     assert "a_good.csv" in (out / "reports/a_good/report.html").read_text()
+
+
+def test_input_summary_bounds_its_point_lists(tmp_path):
+    """A long input's issue lists the first LISTED_POINTS points (1-based), its count, whether
+    all, and the complete list as runs in points.csv beside the summary (moved with it)."""
+    from ofpcomp.reports import LISTED_POINTS, POINT_LISTS
+
+    n, first_far = LISTED_POINTS + 200, 100   # 1100 unreachable points: a list cut
+    far = edge_path(n)
+    far.positions[first_far:] += (3000.0, 0.0, 0.0)
+    src = write_csv(tmp_path / "long.csv", far)
+    res = run_batch([src], GEOMETRY, tmp_path / "out", "fanuc-ls", jobs=1, cell=CELL)
+    assert [r.status for r in res.rows] == ["refused"]
+    folder = tmp_path / "out" / "reports" / res.rows[0].program
+    rep = json.loads((folder / "summary.json").read_text())
+    j, issue = next((j, i) for j, i in enumerate(rep["issues"]) if i["kind"] == "unreachable")
+    assert issue["count"] == n - first_far and not issue["points_complete"]
+    assert issue["points"] == list(range(first_far + 1, first_far + 1 + LISTED_POINTS))
+    assert rep["point_lists"] == POINT_LISTS
+    rows = (folder / POINT_LISTS).read_text().splitlines()
+    assert rows[0] == "list,first,last" and f"issues[{j}].points,{first_far + 1},{n}" in rows
+    short = [i for i in rep["issues"] if i["count"] <= LISTED_POINTS]
+    assert all(i["points_complete"] and len(i["points"]) == i["count"] for i in short)

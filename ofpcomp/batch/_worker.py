@@ -37,7 +37,7 @@ from ofpcomp.model import load_robot
 from ofpcomp import paths as toolpath
 from ofpcomp.compensation import (OutsideResidualError, compensate_path, program_spec,
                                   readback_figures, write_checked_program)
-from ofpcomp.reports import write_compensation_report
+from ofpcomp.reports import LISTED_POINTS, POINT_LISTS, write_compensation_report, write_point_lists
 
 SUMMARY_JSON = "summary.json"
 REPORTS = "reports"
@@ -156,11 +156,15 @@ class Worker:
             "branch": job.nominal.label, "tool_rotation_deg": float(job.nominal.tool_rotation_deg),
             "deviation": {"before": out["before"], "after": out["after"],
                           "rounding": out["rounding"]},
-            "issues": [{"kind": i.kind, "blocking": i.blocking, "message": i.message,
-                        "points": (np.asarray(i.indices) + 1).tolist()} for i in job.issues],
+            "issues": [_issue_dict(i) for i in job.issues],
             "warnings": out["warnings"], "error": out["error"], "figures": [],
-            "model": job.model,
+            "model": job.model, "point_lists": None,
         }
+        cut = {f"issues[{j}].points": np.asarray(i.indices, np.int64) + 1
+               for j, i in enumerate(job.issues) if len(i.indices) > LISTED_POINTS}
+        if cut:  # the complete lists of the points a bounded list cut (1-based runs)
+            write_point_lists(folder / POINT_LISTS, cut)
+            doc["point_lists"] = POINT_LISTS
         region = job.residual_region
         if region is not None:  # how far the path lies from the residual model's poses
             doc["residual_region"] = region.to_dict()
@@ -172,8 +176,20 @@ class Worker:
                                               summary=False, calibration=self.s.calibration_file)
             doc["figures"] = [f.name for f in [files.html, *files.figures]]
         write_text(folder / SUMMARY_JSON, json.dumps(doc, indent=1, sort_keys=True) + "\n")
-        out["report_files"] = [f"{REPORTS}/{task.name}/{f}" for f in doc["figures"]]
+        out["report_files"] = [f"{REPORTS}/{task.name}/{f}" for f in
+                               [*doc["figures"], *([POINT_LISTS] if cut else [])]]
         return f"{REPORTS}/{task.name}/{SUMMARY_JSON}"
+
+
+def _issue_dict(issue) -> dict:
+    """An issue of ``reports/NAME/summary.json``: its 1-based ``points`` bounded like every
+    report's lists (the first :data:`~ofpcomp.reports.LISTED_POINTS`; ``count`` how many,
+    ``points_complete`` whether all; the complete list in :data:`~ofpcomp.reports.POINT_LISTS`
+    when cut: docs/architecture.md "Report folder")."""
+    idx = np.asarray(issue.indices, np.int64)
+    return {"kind": issue.kind, "blocking": issue.blocking, "message": issue.message,
+            "count": int(len(idx)), "points": (idx[:LISTED_POINTS] + 1).tolist(),
+            "points_complete": bool(len(idx) <= LISTED_POINTS)}
 
 
 _WORKER: Worker | None = None

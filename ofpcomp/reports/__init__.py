@@ -12,4 +12,5 @@ __getattr__, __dir__, __all__ = exports(__name__, {
     "write_calibration_report": "_calibration",
     "write_check_report": "_compensation",
     "write_compensation_report": "_compensation",
+    "write_point_lists": "_compensation",
 })

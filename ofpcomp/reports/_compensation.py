@@ -124,8 +124,9 @@ def _issue_lists(issues) -> dict:
 
 
 def write_point_lists(path: str | os.PathLike, lists: dict) -> Path:
-    """:data:`POINT_LISTS`: ``list,first,last`` (0-based, inclusive) runs of each list
-    (name -> ascending indices), atomically; same lists, same bytes."""
+    """:data:`POINT_LISTS`: ``list,first,last`` (inclusive) runs of each list (name ->
+    ascending point numbers: the 0-based indices of a compensate / check summary, the 1-based
+    points of a batch input's), atomically; same lists, same bytes."""
     rows = ["list,first,last"]
     for name, idx in lists.items():
         rows += [f"{name},{a},{b}" for a, b in index_runs(idx).tolist()]
