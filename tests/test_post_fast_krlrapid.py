@@ -23,6 +23,7 @@ from ofpcomp.post import ProgramSpec, read_program, write_program
 from ofpcomp.post import _abb_rapid_reader as abb_rapid
 from ofpcomp.post import _kuka_krl as kuka_krl
 from ofpcomp.post._common import LineRecords, read_text
+from ofpcomp.post._program import RowArray
 
 DATA = Path(__file__).parent / "data"
 
@@ -45,8 +46,9 @@ def _outcome(path):
         r = read_program(path)
     except InputError as exc:
         return ("error", str(exc))
-    arrays = {k: (v.dtype.str, np.nan_to_num(v, nan=-7.0, posinf=7e9, neginf=-7e9).tolist())
-              for k, v in vars(r).items() if isinstance(v, np.ndarray)}
+    arrays = {k: (v.dtype.str, np.nan_to_num(np.asarray(v), nan=-7.0, posinf=7e9,
+                                             neginf=-7e9).tolist())
+              for k, v in vars(r).items() if isinstance(v, (np.ndarray, RowArray))}
     return (arrays, r.name, r.uframe, r.utool, r.tool_name, r.wobj_name,
             [str(f) for f in r.files], r.warnings)
 

@@ -14,6 +14,7 @@ __getattr__, __dir__, __all__ = exports(__name__, {
     "ProgramSpec": "_program",
     "RIGID_TOL": "_program",
     "ReadProgram": "_program",
+    "RowArray": "_program",
     "WrittenProgram": "_program",
     "check_rigid": "_program",
     "chunk_bounds": "_common",

@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from ofpcomp.base import InputError, chunks
-from ofpcomp.post._program import ProgramSpec, WrittenProgram
+from ofpcomp.post._program import ProgramSpec, RowArray, WrittenProgram
 from ofpcomp.post._cartesian import (abb_cfx, abb_quadrant_windows, abb_quadrants,
     branch_of_abb_cfx, check_branch_flip, pose_from_parts, quaternion_to_rotation,
     rotation_to_quaternion)
@@ -186,24 +186,41 @@ _CART_NOTE = ("! ofpcomp: robtargets = TCP in the work object (mm, quaternion q1
 def _pose_text(T: np.ndarray, outer: bool = True) -> list[str]:
     """``[[x,y,z],[q1,q2,q3,q4]]`` (pose data) of poses (k, 4, 4), one string each (without
     the outer brackets, as a robtarget holds them, when ``outer`` is False)."""
-    k = len(T)
-    xyz = np.array(fixed_strings(T[:, :3, 3], MM_DECIMALS), dtype=object).reshape(k, 3)
-    quat = np.array(fixed_strings(rotation_to_quaternion(T[:, :3, :3]), QUAT_DECIMALS),
-                    dtype=object).reshape(k, 4)
+    return _parts_text(_pose_parts(T), outer)
+
+
+def _pose_parts(T: np.ndarray) -> np.ndarray:
+    """(k, 7) ``x, y, z, q1..q4`` of poses (k, 4, 4) (quaternion scalar first), before
+    rounding; each row from its pose alone, chunk by chunk."""
+    T = np.asarray(T, dtype=np.float64).reshape(-1, 4, 4)
+    out = np.empty((len(T), 7))
+    for s in chunks(len(T)):
+        out[s, :3] = T[s, :3, 3]
+        out[s, 3:] = rotation_to_quaternion(T[s, :3, :3])
+    return out
+
+
+def _parts_text(v: np.ndarray, outer: bool = True) -> list[str]:
+    """The pose data text (:func:`_pose_text`) of rows ``x, y, z, q1..q4`` (k, 7)."""
+    k = len(v)
+    xyz = np.array(fixed_strings(v[:, :3], MM_DECIMALS), dtype=object).reshape(k, 3)
+    quat = np.array(fixed_strings(v[:, 3:], QUAT_DECIMALS), dtype=object).reshape(k, 4)
     form = "[[%s,%s,%s],[%s,%s,%s,%s]]\n" if outer else "[%s,%s,%s],[%s,%s,%s,%s]\n"
     return render_records(form, [xyz[:, j] for j in range(3)] + [quat[:, j] for j in range(4)]
                           ).splitlines()
 
 
-def _written_poses(T: np.ndarray) -> np.ndarray:
-    """The poses (k, 4, 4) as :func:`_pose_text` writes them (rounded, quaternion normalised
-    as the controller normalises it), chunk by chunk (each pose on its own)."""
-    out = np.empty((len(T), 4, 4))
-    for s in chunks(len(T)):
-        xyz = fixed_values(T[s, :3, 3], MM_DECIMALS)
-        quat = fixed_values(rotation_to_quaternion(T[s, :3, :3]), QUAT_DECIMALS)
-        out[s] = pose_from_parts(xyz, quaternion_to_rotation(quat))
-    return out
+def _written_parts(v: np.ndarray) -> np.ndarray:
+    """(k, 7) the numbers of rows ``x, y, z, q1..q4`` as :func:`_parts_text` writes them."""
+    return np.column_stack([fixed_values(v[:, :3], MM_DECIMALS),
+                            fixed_values(v[:, 3:], QUAT_DECIMALS)])
+
+
+def _parts_pose(v: np.ndarray) -> np.ndarray:
+    """(k, 4, 4) poses of written rows ``x, y, z, q1..q4`` (k, 7), the quaternion normalised
+    as the controller normalises it."""
+    v = np.asarray(v, dtype=np.float64).reshape(-1, 7)
+    return pose_from_parts(v[:, :3], quaternion_to_rotation(v[:, 3:]))
 
 
 def _speed_texts(speed: np.ndarray) -> np.ndarray:
@@ -274,7 +291,7 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, max_lines: int) -> 
     tool, wobj, frame_decls = _frame_data(spec, name)
     tail = f", {tool}\\WObj:={wobj};\n".replace("%", "%%")
 
-    user_T_tcp = np.asarray(spec.user_T_tcp, float)
+    parts = _pose_parts(spec.user_T_tcp)     # (n, 7) x, y, z, q1..q4: the quaternions once
     v_text = _speed_texts(speed)
     kind = np.where(joint, "MoveJ", "MoveL").astype(object)
 
@@ -294,7 +311,7 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, max_lines: int) -> 
             [np.arange(1, len(order) + 1), distinct[order].astype(object)])
         targets = render_records(      # the pose and confdata texts of this module only
             "    LOCAL CONST robtarget p%d:=[%s,[%d,%d,%d,%d]," + EXTAX + "];\n",
-            [idx, _pose_text(user_T_tcp[s:e], outer=False), cf[s:e, 0], cf[s:e, 1],
+            [idx, _parts_text(parts[s:e], outer=False), cf[s:e, 0], cf[s:e, 1],
              cf[s:e, 2], cfx[s:e]])
         moves = render_records("        %s p%d, vofp%d, %s" + tail,
                                [kind[s:e], idx, number[inverse.ravel()], zones[s:e]])
@@ -327,7 +344,9 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, max_lines: int) -> 
                         f"{name}{ROUTINE_SUFFIX}")
     return finish_program(KEY, name, texts, programs=programs, written=q, bounds=bounds,
                           decimals=QUAT_DECIMALS, warnings=warnings,
-                          user_T_tcp=_written_poses(user_T_tcp),
-                          branch=branch_of_abb_cfx(cfx), joint_window_deg=abb_quadrant_windows(cf))
+                          user_T_tcp=RowArray(_parts_pose, [_written_parts(parts)], (4, 4)),
+                          branch=branch_of_abb_cfx(cfx),
+                          joint_window_deg=RowArray(abb_quadrant_windows,
+                                                    [cf.astype(np.int16)], (6, 2)))
 
 

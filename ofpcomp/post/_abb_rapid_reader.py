@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ofpcomp.base import InputError
-from ofpcomp.post._program import PointRecorder, ReadProgram
+from ofpcomp.post._program import PointRecorder, ReadProgram, RowArray
 from ofpcomp.post._cartesian import (MAX_MM, QUAT_NORM_TOL, abb_quadrant_windows,
     branch_of_abb_cfx, quaternion_to_rotation)
 from ofpcomp.post._common import (NUMBER, LineRecords, choose, code_part, float_column,
@@ -739,11 +739,13 @@ def read(path: str | os.PathLike) -> ReadProgram:
             rec.meta["frames_T"] = _frames(data, mod, tool, wobj, int(lines_1[0]), rec)
         rec.meta.setdefault("tool", (tool, wobj))
         k = b - a
-        rec.add_many(np.full((k, 6), np.nan), mv.speed.mapped(a, b, speed_of, np.float64),
+        # the poses and windows kept as read (7 numbers, 3 quadrants a point), made by rows
+        rec.add_many(None, mv.speed.mapped(a, b, speed_of, np.float64),
                      np.full(k, "mm/s"), mv.zone.mapped(a, b, fine_of, bool),
                      choose(mv.movel[a:b], "MoveL", "MoveJ"),
-                     fidx, lines_1, poses=_quaternion_poses(v), branch=_CFX_BRANCH_ARRAY[cf[:, 3]],
-                     window=abb_quadrant_windows(cf[:, :3]))
+                     fidx, lines_1, poses=RowArray(_quaternion_poses, [v], (4, 4)),
+                     branch=_CFX_BRANCH_ARRAY[cf[:, 3]],
+                     window=RowArray(abb_quadrant_windows, [cf[:, :3].astype(np.int16)], (6, 2)))
         return True
 
     def statement(mod: _Module, line: int, stmt: str, stack: list[str], proc: str,

@@ -52,7 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from ofpcomp.base import POLICY, InputError, chunks, write_files
-from ofpcomp.post._program import WrittenProgram
+from ofpcomp.post._program import RowArray, WrittenProgram
 
 #: format keys known to the sanitisers (the post-processor registry uses the same keys)
 FORMAT_KEYS = ("fanuc-ls", "kuka-krl", "abb-rapid", "csv")
@@ -297,12 +297,21 @@ def finish_program(key: str, name: str, texts: dict, *, programs, written, bound
     """
     counts: dict = {}
     paths = write_files({p: _counted(t, counts, p) for p, t in texts.items()}, encoding="ascii")
+    # a Cartesian program's read-back does not use them (its float32 joints are those of the
+    # float32 poses): made by rows when asked for
+    float32 = (_float32_of(written) if user_T_tcp is None
+               else RowArray(_float32_of, [written], (6,)))
     return WrittenProgram(
         fmt=key, name=name, paths=paths, programs=programs, joints_deg=written,
-        joints_float32_deg=written.astype(np.float32).astype(np.float64),
+        joints_float32_deg=float32,
         line_counts=[counts[p] for p in texts],
         points_per_program=[e - s for s, e in bounds], decimals=decimals, warnings=warnings,
         user_T_tcp=user_T_tcp, branch=branch, joint_window_deg=joint_window_deg)
+
+
+def _float32_of(joints: np.ndarray) -> np.ndarray:
+    """(k, 6) float64: the joints as a controller storing 32-bit floats holds them."""
+    return joints.astype(np.float32).astype(np.float64)
 
 
 def _counted(text, counts: dict, key):

@@ -49,7 +49,8 @@ from pathlib import Path
 import numpy as np
 
 from ofpcomp.base import InputError
-from ofpcomp.post._program import PointRecorder, ProgramSpec, ReadProgram, WrittenProgram
+from ofpcomp.post._program import (PointRecorder, ProgramSpec, ReadProgram, RowArray,
+    WrittenProgram)
 from ofpcomp.post._cartesian import (MAX_DEG, MAX_MM, abc_to_pose, branch_of_kuka_status,
     check_branch_flip, kuka_status, kuka_turn, kuka_turn_windows, pose_to_abc)
 from ofpcomp.post._common import (NAME_MAX_LEN, NUMBER, LineRecords, chunk_bounds, code_part,
@@ -310,9 +311,10 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, decimals: int,
                              warnings)
     return finish_program(KEY, name, texts, programs=programs, written=q, bounds=bounds,
                           decimals=decimals, warnings=warnings,
-                          user_T_tcp=abc_to_pose(written_abc),
+                          user_T_tcp=RowArray(abc_to_pose, [written_abc], (4, 4)),
                           branch=branch_of_kuka_status(status),
-                          joint_window_deg=kuka_turn_windows(turn))
+                          joint_window_deg=RowArray(kuka_turn_windows, [turn.astype(np.int8)],
+                                                    (6, 2)))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -355,6 +357,11 @@ _POSE_KEYS = ("X", "Y", "Z", "A", "B", "C")
 _S_BRANCH_ARRAY = branch_of_kuka_status(np.arange(8))
 _S_BRANCH = _S_BRANCH_ARRAY.tolist()
 _T_WINDOWS = kuka_turn_windows(np.arange(64))
+
+
+def _turn_windows(turn: np.ndarray) -> np.ndarray:
+    """Joint windows (k, 6, 2) of KUKA ``T`` values (k,) 0..63 (the table's rows)."""
+    return _T_WINDOWS[np.asarray(turn, dtype=np.int64)]
 
 
 def _strip_comment(line: str) -> str:
@@ -799,10 +806,15 @@ def _read_src(path: Path, rec: PointRecorder, stack: list[Path]) -> str:
         if not len(mot):
             return True
         ptp = kind[mot] == 1
-        joints = np.full((len(mot), 6), np.nan)
-        joints[~cart] = decls.values[rows[~cart]]
-        poses, branch, window = None, None, None
-        if cart.any():
+        joints, poses, branch, window = None, None, None, None
+        if cart.all():   # kept as read (6 numbers and the T bits a point), made by rows
+            poses = RowArray(_frame_matrices, [v], (4, 4))
+            branch = _S_BRANCH_ARRAY[st & 7]
+            window = RowArray(_turn_windows, [tu.astype(np.int8)], (6, 2))
+        else:
+            joints = np.full((len(mot), 6), np.nan)
+            joints[~cart] = decls.values[rows[~cart]]
+        if cart.any() and not cart.all():
             poses = np.full((len(mot), 4, 4), np.nan)
             poses[cart] = _frame_matrices(v)
             branch = np.full(len(mot), -1, np.int64)

@@ -44,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ofpcomp.base import InputError
+from ofpcomp.base import InputError, chunks
 
 #: CREATE/MODIFIED date written when none is given (programs are deterministic: no clock)
 DEFAULT_DATE = datetime(2000, 1, 1, 0, 0, 0)
@@ -232,6 +232,101 @@ def check_rigid(T, what: str, *, n: int | None = None, single: bool = False) -> 
     return a
 
 
+class RowArray:
+    """An (n, ...) float64 array kept as compact per-row data and made row by row when asked
+    for: a long Cartesian program's poses (n, 4, 4) from the (n, 6) or (n, 7) numbers of its
+    targets, its joint windows (n, 6, 2) from the turn bits or quadrants (a few bytes a point).
+
+    ``make(*parts_of_rows)`` -> (m, ...) float64 must compute each row from that row's parts
+    alone (elementwise), so rows made in any grouping are bit for bit the rows of the whole.
+
+    ``a[rows]`` (an int, slice, int or bool array; a tuple indexes the rows made) gives what the
+    whole array would give; ``numpy.asarray(a)`` makes the whole array (chunk by chunk);
+    ``len``, ``shape``, ``ndim``, ``dtype``; ``nbytes`` is what is held. Assigning to it
+    (``a[i] = ...``) makes and keeps the whole array first.
+
+    Parameters
+    ----------
+    make
+        ``make(*parts)`` -> (m, *tail) float64 of the parts' rows (m, ...).
+    parts
+        Arrays of n rows each.
+    tail
+        The shape of one row made, e.g. ``(4, 4)``.
+    """
+
+    dtype = np.dtype(np.float64)
+
+    def __init__(self, make, parts, tail: tuple[int, ...]):
+        self.make = make
+        self.parts = tuple(parts)
+        self.shape = (len(self.parts[0]),) + tuple(tail)
+        self._full: np.ndarray | None = None
+
+    @property
+    def ndim(self) -> int:
+        return len(self.shape)
+
+    @property
+    def nbytes(self) -> int:
+        return self._full.nbytes if self._full is not None else sum(p.nbytes for p in self.parts)
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def rows(self, index) -> np.ndarray:
+        """(m, *tail) float64 of the rows ``index`` (a slice, int or bool array)."""
+        if self._full is not None:
+            return self._full[index]
+        out = self.make(*(p[index] for p in self.parts))
+        return np.asarray(out, dtype=np.float64).reshape((-1,) + self.shape[1:])
+
+    def __getitem__(self, key):
+        rest: tuple = ()
+        if isinstance(key, tuple):
+            key, rest = (key[0] if key else slice(None)), key[1:]
+        if self._full is not None or key is Ellipsis or key is None:
+            return np.asarray(self)[(key,) + rest]
+        if isinstance(key, (int, np.integer)):
+            out = self.rows(np.array([key]))[0]
+            return out[rest] if rest else out
+        out = self.rows(key)
+        return out[(slice(None),) + rest] if rest else out
+
+    def __setitem__(self, key, value) -> None:
+        if self._full is None:
+            self._full = np.asarray(self)
+        self._full[key] = value
+
+    def __array__(self, dtype=None, copy=None) -> np.ndarray:
+        if self._full is not None:
+            out = self._full
+        else:
+            out = np.empty(self.shape)
+            for s in chunks(len(self)):
+                out[s] = self.rows(s)
+        return out if dtype is None else out.astype(dtype, copy=False)
+
+    def __iter__(self):
+        for s in chunks(len(self)):
+            yield from self.rows(s)
+
+    def __repr__(self) -> str:
+        return f"RowArray(shape={self.shape}, made by {getattr(self.make, '__name__', self.make)})"
+
+    def joined(self, others: list["RowArray"]) -> "RowArray | None":
+        """One RowArray of this and ``others`` in order (the same ``make``), else None."""
+        if not others:
+            return self
+        if any(o.make is not self.make or o._full is not None for o in others) or \
+                self._full is not None:
+            return None
+        parts = [np.concatenate([p] + [o.parts[j] for o in others])
+                 for j, p in enumerate(self.parts)]
+        return RowArray(self.make, parts, self.shape[1:])
+
+
+
 @dataclass
 class WrittenProgram:
     """What a writer produced.
@@ -250,7 +345,9 @@ class WrittenProgram:
     joints_deg
         (n, 6) float, the joint values exactly as written, parsed back from the text.
     joints_float32_deg
-        (n, 6) float, the same values as a controller that stores 32-bit floats holds them.
+        (n, 6) float, the same values as a controller that stores 32-bit floats holds them (a
+        Cartesian program: a :class:`RowArray`, made when asked for; its read-back does not use
+        them).
     line_counts
         Lines of every file in ``paths``.
     points_per_program
@@ -262,7 +359,8 @@ class WrittenProgram:
     user_T_tcp
         Cartesian programs: (n, 4, 4) float, the poses exactly as written (built from the
         values parsed back from the text); None for joint programs. ``joints_deg`` is then the
-        controller joints the writer was given.
+        controller joints the writer was given. KRL and RAPID give a :class:`RowArray` (the
+        written numbers, the poses made by rows), as for ``joint_window_deg``.
     branch
         Cartesian programs: (n,) int 0..7 as written (the configuration read back).
     joint_window_deg
@@ -300,7 +398,8 @@ class ReadProgram:
     joints_deg
         (n, 6) float, controller joints in degrees, in execution order (sub-programs that the
         main program calls and that sit beside it are followed); NaN rows where the point is
-        a Cartesian target (readers do no IK).
+        a Cartesian target (readers do no IK); when every point is Cartesian, a read-only NaN
+        broadcast (no (n, 6) array held).
     speed
         (n,) float, programmed speed of the move to each point (NaN if none / a register).
     speed_unit
@@ -327,7 +426,11 @@ class ReadProgram:
         (n,) bool, the point is a Cartesian target (all False for a joint program).
     user_T_tcp
         (n, 4, 4) float, mm: the TCP pose of every Cartesian target in the program's user frame,
-        NaN on joint targets; None if the program has no Cartesian target.
+        NaN on joint targets; None if the program has no Cartesian target. A KRL or RAPID
+        program in its writer's layout whose every point is Cartesian gives a :class:`RowArray`
+        (the numbers read, 48-56 bytes a point; ``[rows]`` and ``numpy.asarray`` give the
+        float64 poses, bit for bit those of a whole array), as for ``joint_window_deg`` (the
+        T bits / quadrants read).
     branch
         (n,) int: 0..7 (``4*back + 2*down + flip``) from the configuration written, -1 where
         the program gives none (joint targets; KRL LIN without S: the controller keeps the
@@ -425,16 +528,16 @@ class PointRecorder:
         self.file.append(file_idx)
         self.line.append(line)
 
-    def add_many(self, joints: np.ndarray, speed: np.ndarray, unit: np.ndarray,
+    def add_many(self, joints: np.ndarray | None, speed: np.ndarray, unit: np.ndarray,
                  fine: np.ndarray, motion: np.ndarray, file_idx: int, line: np.ndarray, *,
-                 poses: np.ndarray | None = None, cartesian: np.ndarray | None = None,
-                 branch: np.ndarray | None = None, window: np.ndarray | None = None) -> None:
+                 poses=None, cartesian: np.ndarray | None = None,
+                 branch: np.ndarray | None = None, window=None) -> None:
         """Record k points at once, after those recorded so far.
 
         Parameters
         ----------
         joints
-            (k, 6) float (ignored on Cartesian rows).
+            (k, 6) float (ignored on Cartesian rows); None: every row is Cartesian.
         speed
             (k,) float.
         unit, motion
@@ -446,27 +549,31 @@ class PointRecorder:
         line
             (k,) int, 1-based lines.
         poses
-            Optional (k, 4, 4) float, the poses of Cartesian points.
+            Optional (k, 4, 4) float, the poses of Cartesian points (an array or a
+            :class:`RowArray`, kept as it is).
         cartesian
             Optional (k,) bool, which rows are Cartesian (default: all, when ``poses`` is given).
         branch
             Optional (k,) int 0..7 or -1 (default -1).
         window
-            Optional (k, 6, 2) float joint windows (default NaN).
+            Optional (k, 6, 2) float joint windows (default NaN; an array or a
+            :class:`RowArray`).
         """
         self._flush()
-        k = len(joints)
+        k = len(speed)
         extra = None
+        if joints is None and poses is None:
+            raise ValueError("joints None needs poses (every row Cartesian)")
         if poses is not None:
             cart = (np.ones(k, bool) if cartesian is None
                     else np.asarray(cartesian, dtype=bool).reshape(k))
-            extra = (cart, np.asarray(poses, dtype=np.float64).reshape(k, 4, 4),
+            extra = (cart, _rows_or_array(poses, (k, 4, 4)),
                      np.full(k, -1, np.int64) if branch is None
                      else np.asarray(branch, dtype=np.int64).reshape(k),
                      np.full((k, 6, 2), np.nan) if window is None
-                     else np.asarray(window, dtype=np.float64).reshape(k, 6, 2))
+                     else _rows_or_array(window, (k, 6, 2)))
         self._blocks.append((
-            np.asarray(joints, dtype=np.float64).reshape(k, 6),
+            None if joints is None else np.asarray(joints, dtype=np.float64).reshape(k, 6),
             np.asarray(speed, dtype=np.float64), np.asarray(unit, dtype=str),
             np.asarray(fine, dtype=bool), np.asarray(motion, dtype=str),
             np.full(k, file_idx, dtype=np.int64), np.asarray(line, dtype=np.int64), extra))
@@ -499,13 +606,13 @@ class PointRecorder:
                 lst.clear()
 
     def __len__(self) -> int:
-        return len(self.joints) + sum(len(b[0]) for b in self._blocks)
+        return len(self.joints) + sum(len(b[1]) for b in self._blocks)
 
     def build(self, fmt: str, name: str, main: Path, **kw) -> ReadProgram:
         """The :class:`ReadProgram`; raises InputError if the program holds no point or a value
         read is not finite (a joint of a joint target, a pose entry of a Cartesian one)."""
         self._flush()
-        blocks = [b for b in self._blocks if len(b[0])]
+        blocks = [b for b in self._blocks if len(b[1])]
         if not blocks:
             raise InputError("the program holds no positions to read (no joint positions and "
                              "no Cartesian positions)", file=main)
@@ -513,10 +620,13 @@ class PointRecorder:
         # its whole columns are never all held at once
         self._blocks = []
         cols = [list(c) for c in zip(*(b[:7] for b in blocks))]
-        extra = [(len(b[0]), b[7]) for b in blocks] if any(b[7] is not None for b in blocks) \
+        extra = [(len(b[1]), b[7]) for b in blocks] if any(b[7] is not None for b in blocks) \
             else None
+        sizes = [len(b[1]) for b in blocks]
         del blocks
-        joints, speed, unit, fine, motion, file, line = (_joined(cols, k) for k in range(7))
+        joints = _joined_joints(cols[0], sizes)
+        cols[0] = None
+        speed, unit, fine, motion, file, line = (_joined(cols, k) for k in range(1, 7))
         extras = _cartesian_columns(extra) if extra is not None else None
         cart = np.zeros(len(joints), bool) if extras is None else extras[0]
 
@@ -531,8 +641,8 @@ class PointRecorder:
                              f"got {', '.join(f'{v:g}' for v in joints[i])}", **where(i))
         if extras is not None:
             _, poses, branch, window = extras
-            joints = np.where(cart[:, None], np.nan, joints)
-            bad = cart & ~np.isfinite(poses).all(axis=(1, 2))
+            joints = _nan_where(cart, joints)
+            bad = cart & ~_finite_rows(poses)
             if bad.any():
                 i = int(np.flatnonzero(bad)[0])
                 raise InputError(f"point {i + 1}: Cartesian position values must be finite "
@@ -542,10 +652,9 @@ class PointRecorder:
                 i = int(np.flatnonzero(bad)[0])
                 raise InputError(f"point {i + 1}: configuration branch {branch[i]} is not "
                                  "0..7", **where(i))
-            lo, hi = window[..., 0], window[..., 1]
-            bad = (np.isnan(lo) != np.isnan(hi)) | (lo >= hi)
+            bad = _bad_windows(window)
             if bad.any():
-                i = int(np.flatnonzero(bad.any(axis=1))[0])
+                i = int(np.flatnonzero(bad)[0])
                 raise InputError(f"point {i + 1}: joint window must be [lo, hi) with lo < hi",
                                  **where(i))
             kw.update(user_T_tcp=poses, branch=branch, joint_window_deg=window)
@@ -565,10 +674,68 @@ def _joined(cols: list, k: int) -> np.ndarray:
     return pieces[0] if len(pieces) == 1 else np.concatenate(pieces)
 
 
-def _cartesian_columns(blocks: list[tuple]) -> tuple[np.ndarray, ...]:
+def _joined_joints(pieces: list, sizes: list[int]):
+    """The joints column of the blocks: (n, 6) float, the blocks without joints (None: every
+    row Cartesian) NaN; a read-only NaN broadcast (no memory) when no block has joints."""
+    n = sum(sizes)
+    if all(p is None for p in pieces):
+        return np.broadcast_to(np.float64(np.nan), (n, 6))
+    if len(pieces) == 1:
+        return pieces[0]
+    out = np.empty((n, 6))
+    at = 0
+    for i, (p, k) in enumerate(zip(pieces, sizes)):
+        out[at:at + k] = np.nan if p is None else p
+        pieces[i] = None
+        at += k
+    return out
+
+
+def _nan_where(cart: np.ndarray, joints: np.ndarray) -> np.ndarray:
+    """``joints`` NaN on the Cartesian rows ``cart`` (a broadcast NaN stays as it is)."""
+    if not joints.flags.writeable and np.isnan(joints[:1]).all() and joints.strides == (0, 0):
+        return joints
+    return np.where(cart[:, None], np.nan, joints)
+
+
+def _finite_rows(a) -> np.ndarray:
+    """(n,) bool: every entry of a row of ``a`` (n, ...) finite (by chunks: a RowArray is made
+    a chunk at a time)."""
+    out = np.empty(len(a), bool)
+    for s in chunks(len(a)):
+        r = a[s]
+        out[s] = np.isfinite(r.reshape(len(r), -1)).all(axis=1)
+    return out
+
+
+def _bad_windows(window) -> np.ndarray:
+    """(n,) bool: a row of ``window`` (n, 6, 2) with an axis not ``[lo, hi)``, lo < hi, or
+    NaN in one end only (by chunks)."""
+    out = np.empty(len(window), bool)
+    for s in chunks(len(window)):
+        w = window[s]
+        lo, hi = w[..., 0], w[..., 1]
+        out[s] = ((np.isnan(lo) != np.isnan(hi)) | (lo >= hi)).any(axis=1)
+    return out
+
+
+def _rows_or_array(a, shape: tuple[int, ...]):
+    """``a`` as it is if a :class:`RowArray` of ``shape``, else a float64 array of it."""
+    if isinstance(a, RowArray):
+        if a.shape != shape:
+            raise ValueError(f"RowArray of shape {a.shape}, expected {shape}")
+        return a
+    return np.asarray(a, dtype=np.float64).reshape(shape)
+
+
+def _cartesian_columns(blocks: list[tuple]) -> tuple:
     """(cartesian (n,), poses (n, 4, 4), branch (n,), window (n, 6, 2)) of blocks ``(k,
     extra)``; joint blocks (extra None) filled with False / NaN / -1 / NaN, and the poses of
-    rows that are not Cartesian NaN."""
+    rows that are not Cartesian NaN. A program whose every row is Cartesian, with poses and
+    windows given as :class:`RowArray` of one kind each, keeps them so (joined)."""
+    lazy = _joined_rows(blocks)
+    if lazy is not None:
+        return lazy
     n = sum(k for k, _ in blocks)
     out = [np.zeros(n, bool), np.full((n, 4, 4), np.nan), np.full(n, -1, np.int64),
            np.full((n, 6, 2), np.nan)]
@@ -576,7 +743,7 @@ def _cartesian_columns(blocks: list[tuple]) -> tuple[np.ndarray, ...]:
     for i, (k, extra) in enumerate(blocks):
         if extra is not None:
             for o, v in zip(out, extra):
-                o[at:at + k] = v
+                o[at:at + k] = np.asarray(v)
             blocks[i] = (k, None)
         at += k
     cart, poses, branch, window = out
@@ -584,5 +751,22 @@ def _cartesian_columns(blocks: list[tuple]) -> tuple[np.ndarray, ...]:
     return cart, poses, branch, window
 
 
+def _joined_rows(blocks: list[tuple]) -> tuple | None:
+    """:func:`_cartesian_columns` of blocks that are all Cartesian with :class:`RowArray`
+    poses and windows (the same ``make`` each), else None."""
+    extras = [e for _, e in blocks]
+    if any(e is None or not e[0].all() or not isinstance(e[1], RowArray)
+           or not isinstance(e[3], RowArray) for e in extras):
+        return None
+    poses = extras[0][1].joined([e[1] for e in extras[1:]])
+    window = extras[0][3].joined([e[3] for e in extras[1:]])
+    if poses is None or window is None:
+        return None
+    branch = np.concatenate([e[2] for e in extras]) if len(extras) > 1 else extras[0][2]
+    n = len(branch)
+    blocks.clear()
+    return np.ones(n, bool), poses, branch, window
+
+
 __all__ = ["DEFAULT_DATE", "RIGID_TOL", "PointRecorder", "ProgramSpec", "ReadProgram",
-           "WrittenProgram", "check_rigid"]
+           "RowArray", "WrittenProgram", "check_rigid"]
