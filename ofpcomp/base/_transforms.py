@@ -173,24 +173,56 @@ def rotation_vector_error(R_target: np.ndarray, R_actual: np.ndarray) -> np.ndar
     """Small-rotation error vector (base frame) taking ``R_actual`` to ``R_target``.
 
     (..., 3, 3) -> (..., 3) radians; the exact rotation vector (axis * angle) of
-    ``R = R_target @ R_actual.T``. Its skew part is ``0.5 * sum_k a_k x t_k`` and its trace
-    ``sum_k a_k . t_k`` over the columns ``t_k``, ``a_k`` of the two matrices, which avoids the
-    matrix product; within 25 deg of a half turn :func:`rotation_vector` of the product takes
-    over.
+    ``R = R_target @ R_actual.T``, by :func:`rotation_error_rows` on views of the matrices
+    (C-contiguous result).
     """
-    Rt = np.asarray(R_target, float)
-    Ra = np.asarray(R_actual, float)
-    v = 0.5 * np.cross(Ra, Rt, axis=-2).sum(axis=-1)
-    c = 0.5 * ((Ra * Rt).sum(axis=(-1, -2)) - 1.0)
-    s = np.linalg.norm(v, axis=-1)
+    Rt, Ra = np.broadcast_arrays(np.asarray(R_target, float), np.asarray(R_actual, float))
+    Rt, Ra = np.moveaxis(Rt, (-2, -1), (0, 1)), np.moveaxis(Ra, (-2, -1), (0, 1))
+    return np.ascontiguousarray(np.moveaxis(rotation_error_rows(Rt, Ra), 0, -1))
+
+
+def rotation_error_rows(R_target: np.ndarray, R_actual: np.ndarray) -> np.ndarray:
+    """:func:`rotation_vector_error` component-major: (3, 3, ...) rotations, indexed [row,
+    column, ...] (each entry an array over the points, e.g. the first three columns of the
+    (3, 4, m) rows the forward kinematics streams) -> (3, ...) radians.
+
+    The skew part of ``R = R_target @ R_actual.T`` is ``0.5 * sum_k a_k x t_k`` and its trace
+    ``sum_k a_k . t_k`` over the columns ``t_k``, ``a_k`` of the two matrices, which avoids the
+    matrix product; every entry is one whole-array operation over the points (the nine-term
+    trace is summed in the pairs numpy's reduction of a (3, 3) block uses, so the (..., 3, 3)
+    layout of :func:`rotation_vector_error` gives the same bytes; tests/test_transforms.py).
+    Within 25 deg of a half turn :func:`rotation_vector` of the product takes over.
+    """
+    Rt, Ra = R_target, R_actual
+    if Rt.shape != Ra.shape:
+        Rt, Ra = np.broadcast_arrays(Rt, Ra)
+    shape = Rt.shape[2:]
+    if not shape:  # one rotation: as a batch of one
+        return rotation_error_rows(Rt[..., None], Ra[..., None])[:, 0]
+    v = np.empty((3,) + shape)
+    tmp = np.empty(shape)
+    for c, i, j in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):  # component c of a_k x t_k, summed over k
+        acc = v[c]
+        for k in range(3):
+            x = acc if k == 0 else tmp
+            np.multiply(Ra[i, k], Rt[j, k], out=x)
+            x -= Ra[j, k] * Rt[i, k]
+            if k:
+                acc += x
+        acc *= 0.5
+    p = [Ra[i, k] * Rt[i, k] for i in range(3) for k in range(3)]
+    tr = ((p[0] + p[1]) + (p[2] + p[3])) + ((p[4] + p[5]) + (p[6] + p[7])) + p[8]
+    c = 0.5 * (tr - 1.0)
+    s = np.sqrt((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2])
     ang = np.arctan2(s, c)
-    scale = np.where(s > 1e-300, ang / np.where(s > 1e-300, s, 1.0), 1.0)
-    out = v * scale[..., None]
+    v *= np.where(s > 1e-300, ang / np.where(s > 1e-300, s, 1.0), 1.0)
     far = c < -0.9
     if np.any(far):
-        R = np.einsum("...ij,...kj->...ik", Rt[far], Ra[far])
-        out[far] = rotation_vector(R)
-    return out
+        Rtf = np.moveaxis(Rt[:, :, far], (0, 1), (-2, -1))
+        Raf = np.moveaxis(Ra[:, :, far], (0, 1), (-2, -1))
+        R = np.einsum("...ij,...kj->...ik", np.ascontiguousarray(Rtf), np.ascontiguousarray(Raf))
+        v[:, far] = rotation_vector(R).T
+    return v
 
 
 def rot_x(a):

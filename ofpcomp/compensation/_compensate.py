@@ -41,7 +41,7 @@ from ofpcomp.model import RobotModel
 from ofpcomp.model import JointCompliance, compliant_fk, unload
 from ofpcomp.paths import RAPID, ToolPath
 from ofpcomp.base import DEG, POLICY, chunks, rotation_angle
-from ofpcomp.model import pose_error
+from ofpcomp.model import pose_error_rows, poses_from_rows
 from ofpcomp.compensation._de import de_offsets
 from ofpcomp.compensation._deviation import Deviation, deviation
 
@@ -713,19 +713,26 @@ def _chord_newton(robot, base_T_tcp, q0, identified, tol_mm=POLICY.compensate_to
     q, pe, re, it = np.empty((n, 6)), np.empty(n), np.empty(n), np.empty(n, int)
     seen = None if axes is None else (Deviation.empty(n), Deviation.empty(n))
     for sl in chunks(n):
-        q[sl], pe[sl], re[sl], it[sl], poses = _chord_newton_chunk(
+        q[sl], pe[sl], re[sl], it[sl], rows = _chord_newton_chunk(
             chain, robot, base_T_tcp[sl], q0[sl], identified, tol_mm, tol_rad, max_chord)
         if seen is not None:
-            for out, T in zip(seen, poses):
-                out.put(sl, deviation(base_T_tcp[sl], T, axes[sl]))
+            for out, E in zip(seen, rows):
+                out.put(sl, deviation(base_T_tcp[sl], poses_from_rows(E), axes[sl]))
     return q, pe, re, it, seen
 
 
 def _chord_newton_chunk(chain, robot, base_T_tcp, q0, identified, tol_mm, tol_rad, max_chord):
     """:func:`_chord_newton` of one chunk of points (the same arguments, ``chain`` built); also
-    returns the poses (m, 4, 4) at the seed and at the solution."""
-    T, J = chain.joint_jacobian(q0)
-    T_seed, T_last = T, T.copy()          # the poses at the seed; at each point's latest joints
+    returns the rows (3, 4, m) of the poses at the seed and at the solution.
+
+    The targets, poses and errors are held component-major (rows ``[R | p]`` (3, 4, m), errors
+    (6, m), :func:`ofpcomp.model.pose_error_rows`): every step is whole-array operations over
+    the points, with the same bytes as the per-pose (m, 4, 4) layout (tests/test_compensate.py).
+    While every point is still stepping (the usual case: all take the same steps) no array is
+    gathered by index."""
+    target = np.ascontiguousarray(base_T_tcp[:, :3].transpose(1, 2, 0))  # (3, 4, m) rows
+    E, J = chain.joint_jacobian(q0, component_major=True)
+    E_seed, E_last = E, E.copy()          # the poses at the seed; at each point's latest joints
     try:
         Jinv = np.linalg.inv(J)
     except np.linalg.LinAlgError:  # a singular point: leave it all to the damped solver
@@ -735,14 +742,16 @@ def _chord_newton_chunk(chain, robot, base_T_tcp, q0, identified, tol_mm, tol_ra
     it = np.zeros(n, int)
     pe, re = np.full(n, np.inf), np.full(n, np.inf)
     active = np.arange(n)
+    every = True  # active holds every point, in order: no gathers
     cost = np.full(n, np.inf)
     steps = max_chord if Jinv is not None else 0
     for k in range(steps + 1):
         if k:
-            T = chain.fk(q[active])
-            T_last[active] = T
-        e = pose_error(base_T_tcp[active], T)
-        p_err, r_err = np.linalg.norm(e[:, :3], axis=1), np.linalg.norm(e[:, 3:], axis=1)
+            E = chain.fk(q if every else q[active], component_major=True)
+            E_last[..., active] = E
+        e = pose_error_rows(target if every else target[..., active], E)  # (6, a)
+        p_err = np.sqrt((e[0] * e[0] + e[1] * e[1]) + e[2] * e[2])
+        r_err = np.sqrt((e[3] * e[3] + e[4] * e[4]) + e[5] * e[5])
         pe[active], re[active] = p_err, r_err
         c = p_err + ROT_SCALE_MM * r_err
         # a chord step that did not shrink the error (far from the solution, unreachable):
@@ -750,22 +759,25 @@ def _chord_newton_chunk(chain, robot, base_T_tcp, q0, identified, tol_mm, tol_ra
         worse = ~(c < 0.5 * cost[active])
         if k and worse.any():
             q[active[worse]] = q0[active[worse]]
-            T_last[active[worse]] = T_seed[active[worse]]
+            E_last[..., active[worse]] = E_seed[..., active[worse]]
         cost[active] = c
         settled = (p_err <= tol_mm) & (r_err <= tol_rad)
         go_on = ~settled & ~(worse & (k > 0))
         if k == steps or not go_on.any():
             break
-        active, e = active[go_on], e[go_on]
-        q[active] += np.einsum("nij,nj->ni", Jinv[active], e)
+        if not go_on.all():
+            active, e, every = active[go_on], e[:, go_on], False
+        # (a, 6) C-ordered errors and inverses: the einsum of the per-pose layout, same bytes
+        q[active] += np.einsum("nij,nj->ni", Jinv if every else Jinv[active],
+                               np.ascontiguousarray(e.T))
         it[active] += 1
     todo = np.flatnonzero(~((pe <= tol_mm) & (re <= tol_rad)))
     if len(todo):  # what the chord steps did not settle: full Newton / LM from there
         res = refine(robot, base_T_tcp[todo], q[todo], identified, tol_mm=tol_mm, tol_rad=tol_rad)
         q[todo], pe[todo], re[todo] = res.q, res.position_error, res.rotation_error
         it[todo] += res.iterations
-        T_last[todo] = chain.fk(q[todo])
-    return q, pe, re, it, (T_seed, T_last)
+        E_last[..., todo] = chain.fk(q[todo], component_major=True)
+    return q, pe, re, it, (E_seed, E_last)
 
 
 def compensate_joints(robot: RobotModel, base_T_tcp: np.ndarray, q_nominal: np.ndarray,

@@ -10,6 +10,7 @@ radians, poses (n, 4, 4); frames and points in the measurement (base) frame):
 evaluation                      call                         used by
 =============================== ============================ ====================================
 tool poses, one or a batch      :meth:`Chain.fk`, :func:`fk` everything
+the same as rows (3, 4, n)      ``Chain.fk(q, True)``        the compensation's chord steps
 points fixed on the tool        :meth:`Chain.points`         identified/compliant predictors
 the compliant chain             :func:`compliant_fk`         compensation, checks, reports
 per-link frames 0..k            :meth:`Chain.link_frames`    gravity torques, closed-form IK
@@ -42,7 +43,7 @@ import numpy as np
 
 from ofpcomp.model._parameters import N_FULL, Geometry
 from ofpcomp.model._robot import RobotModel
-from ofpcomp.base import rotation_vector_error, wpr_to_rotation
+from ofpcomp.base import rotation_error_rows, wpr_to_rotation
 
 #: poses per chunk of the streaming core (fits the working set into L2)
 CHUNK = 8192
@@ -164,9 +165,11 @@ class Chain:
                 T[sl, :3, :] = A.transpose(2, 0, 1)
         return T, fr
 
-    def fk(self, q: np.ndarray) -> np.ndarray:
-        """Tool poses ``meas_T_tool``: (n, 6) model joints (rad) -> (n, 4, 4)."""
-        return self._stream(_check_joints(q), (), 0)[0]
+    def fk(self, q: np.ndarray, component_major: bool = False) -> np.ndarray:
+        """Tool poses ``meas_T_tool``: (n, 6) model joints (rad) -> (n, 4, 4), or with
+        ``component_major`` their rows ``[R | p]`` (3, 4, n) (:func:`poses_from_rows` turns them
+        into the poses)."""
+        return self._stream(_check_joints(q), (), 0, component_major=component_major)[0]
 
     def points(self, q: np.ndarray, offsets: np.ndarray) -> np.ndarray:
         """(n, 3) positions of points fixed in the tool frame: ``meas_T_tool @ offsets``.
@@ -211,21 +214,21 @@ class Chain:
         return self._stream(_check_joints(q), ("F",), 7, self._CT_dh)[1]["F"]
 
     # ---- Jacobians ---------------------------------------------------------------------------
-    def joint_jacobian(self, q: np.ndarray):
+    def joint_jacobian(self, q: np.ndarray, component_major: bool = False):
         """Geometric Jacobian of the tool pose w.r.t. the model joints.
 
         Returns
         -------
-        T : (n, 4, 4) tool poses
+        T : (n, 4, 4) tool poses - or their rows (3, 4, n) with ``component_major``
         J : (n, 6, 6) rows [dp; dphi], columns q1..q6
         """
-        T, fr = self.frames(q, ("z", "o"))
-        p = T[:, :3, 3].T  # (3, n)
+        T, fr = self._stream(_check_joints(q), ("z", "o"), 6, component_major=component_major)
+        p = T[:, 3] if component_major else T[:, :3, 3].T  # (3, n)
         z, o = fr["z"], fr["o"]
-        J = np.empty((len(T), 6, 6))
-        J[:, :3, :] = np.cross(z, p[None] - o, axis=1).transpose(2, 1, 0)
-        J[:, 3:, :] = z.transpose(2, 1, 0)
-        return T, J
+        Jc = np.empty((6, 6, p.shape[1]))  # [joint (column), row, pose]
+        _cross(z, p[None] - o, out=Jc[:, :3])
+        Jc[:, 3:] = z
+        return T, np.ascontiguousarray(Jc.transpose(2, 1, 0))
 
     def _base_columns(self, fr: dict, p: np.ndarray, mask: np.ndarray, C: np.ndarray):
         """Fill ``C[:mask.sum()]`` (k, 3, n) with d p / d (the selected DH deviations and base
@@ -625,9 +628,28 @@ def compliant_fk(robot: RobotModel, geometry, compliance, q: np.ndarray) -> np.n
     return Chain(robot, geometry).fk(q if compliance is None else compliance.loaded(robot, q))
 
 
+def poses_from_rows(rows: np.ndarray) -> np.ndarray:
+    """(n, 4, 4) poses of their rows ``[R | p]`` (3, 4, n) (:meth:`Chain.fk` with
+    ``component_major``)."""
+    T = np.empty((rows.shape[-1], 4, 4))
+    T[:, :3, :] = rows.transpose(2, 0, 1)
+    T[:, 3, :] = (0.0, 0.0, 0.0, 1.0)
+    return T
+
+
 def pose_error(T_target: np.ndarray, T_actual: np.ndarray) -> np.ndarray:
-    """(n, 6) error ``[p_target - p; phi]`` with ``R_target = exp(skew(phi)) R_actual``."""
-    e = np.empty(T_actual.shape[:-2] + (6,))
-    e[..., :3] = T_target[..., :3, 3] - T_actual[..., :3, 3]
-    e[..., 3:] = rotation_vector_error(T_target[..., :3, :3], T_actual[..., :3, :3])
+    """(n, 6) error ``[p_target - p; phi]`` with ``R_target = exp(skew(phi)) R_actual``:
+    :func:`pose_error_rows` on views of the poses (the same bytes), C-contiguous."""
+    Tt, Ta = np.broadcast_arrays(np.asarray(T_target, float), np.asarray(T_actual, float))
+    rows = [np.moveaxis(T[..., :3, :], (-2, -1), (0, 1)) for T in (Tt, Ta)]
+    return np.ascontiguousarray(np.moveaxis(pose_error_rows(*rows), 0, -1))
+
+
+def pose_error_rows(target_rows: np.ndarray, actual_rows: np.ndarray) -> np.ndarray:
+    """:func:`pose_error` component-major: the rows ``[R | p]`` of target and reached poses,
+    (3, 4, ...) each (what :meth:`Chain._stream` gives with ``component_major``) -> (6, ...)
+    ``[p_target - p; phi]``, every entry one whole-array operation over the points."""
+    e = np.empty((6,) + actual_rows.shape[2:])
+    np.subtract(target_rows[:, 3], actual_rows[:, 3], out=e[:3])
+    e[3:] = rotation_error_rows(target_rows[:, :3], actual_rows[:, :3])
     return e
