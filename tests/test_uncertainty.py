@@ -1,5 +1,6 @@
 """Calibration uncertainty carried to the path: propagation, file round trip, check and report."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -122,3 +123,59 @@ def test_compensation_report_shows_uncertainty(robot, calibration, tmp_path):
     doc = json.loads(files.summary.read_text())
     assert doc["uncertainty"]["max_mm"] == pytest.approx(u.sigma_mm.max())
     assert "calibration uncertainty" in files.html.read_text()
+
+
+def _dense(J, C, S_extra=None, R=None, axes=None):
+    """Per point ``J C J^T`` (+ S_extra, then R . R^T) of a dense (n, 3, k) Jacobian and the
+    sigmas of it: the formulation the component-major propagation must equal."""
+    S = np.einsum("nai,ij,nbj->nab", J, C, J)
+    if S_extra is not None:
+        S = S + S_extra
+    if R is not None:
+        S = R @ S @ R.T
+    tr = np.trace(S, axis1=1, axis2=2)
+    along = np.einsum("na,nab,nb->n", axes, S, axes)
+    return S, np.sqrt(tr), np.sqrt(along), np.sqrt(np.maximum(tr - along, 0))
+
+
+def _close_to_dense(u, S, sigma, normal, tang):
+    assert np.allclose(u.sigma_mm, sigma, rtol=1e-12, atol=0)
+    assert np.allclose(u.normal_mm, normal, rtol=1e-12, atol=1e-12 * sigma.max())
+    assert np.allclose(u.tangential_mm, tang, rtol=1e-12, atol=1e-12 * sigma.max())
+    assert np.allclose(u.covariance, S, rtol=0, atol=1e-13 * np.abs(S).max())
+    assert np.array_equal(u.covariance, u.covariance.transpose(0, 2, 1))
+
+
+def test_propagation_is_the_dense_product(robot, calibration):
+    """tcp_uncertainty and chain_uncertainty (``S = C J`` as one product over a chunk, its
+    entries summed row by row, component-major) equal the per-point dense ``J C J^T`` of the
+    (n, 3, k) Jacobian to rounding: with a measured frame, a fitted tool, a workpiece fit and
+    the base rotation."""
+    from ofpcomp.base import xyzwpr_to_matrix
+    from ofpcomp.calibration import chain_jacobian, chain_uncertainty, parameter_covariance
+
+    rng = np.random.default_rng(5)
+    q = robot.random_joints(40, rng, margin=0.05)
+    axes = rng.normal(size=(40, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    g = calibration.geometry(tool=TCP)
+    mask, C = dh_covariance(calibration)
+    T, J = Chain(robot, g).param_jacobian(q, mask)
+    _close_to_dense(tcp_uncertainty(robot, g, q, mask, C, axes), *_dense(J[:, :3], C, axes=axes))
+
+    names, Cp = parameter_covariance(calibration)
+    tool = {n: rng.normal(size=6) * 1e-3 for n in (names[0], names[-1])}
+    calibration = dataclasses.replace(  # a tracker frame turned off the base: R not identity
+        calibration, measurement_frame=np.r_[2500.0, -300.0, 400.0, 0.3, -0.2, 1.1])
+
+    class Workpiece:  # a datum fit's per-point covariance (mm^2): grows with the distance
+        def point_covariance(self, p):
+            return 1e-6 * (np.eye(3) + 1e-6 * np.einsum("ni,nj->nij", p, p))
+
+    u = chain_uncertainty(robot, calibration, g, q, frame_measured=True, tool_sensitivity=tool,
+                          workpiece=Workpiece(), axes=axes)
+    T, Jc = chain_jacobian(robot, calibration, g, q, names, True, tool)
+    R = xyzwpr_to_matrix(calibration.measurement_frame)[:3, :3].T
+    ref = _dense(Jc[:, :3], Cp, Workpiece().point_covariance(T[:, :3, 3]), R, axes)
+    _close_to_dense(u, *ref)
+    assert u.sigma_mm.min() > 0

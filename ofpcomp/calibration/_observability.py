@@ -23,7 +23,7 @@ import numpy as np
 
 from ofpcomp.base import POLICY, chunks
 from ofpcomp.model import N_FULL, NAMES, Chain, Geometry, RobotModel
-from ofpcomp.calibration._uncertainty import UNCERTAINTY_SHARE, chain_jacobian
+from ofpcomp.calibration._uncertainty import UNCERTAINTY_SHARE, chain_columns
 from ofpcomp.model import UNITS
 
 #: TCP motion (mm per 1 mm or 1 mrad of the fixed parameter) above which the TCP depends on it
@@ -105,9 +105,10 @@ def unobservable(robot: RobotModel, calibration, geometry: Geometry, q: np.ndarr
     if obs is None:
         return [], []
     q = np.asarray(q, float)
-    for sl in chunks(len(q), share=UNCERTAINTY_SHARE):  # one chunk's (m, 6, k) Jacobian at a time
-        obs.add(chain_jacobian(robot, calibration, geometry, q[sl], obs.names, frame_measured,
-                               tool_sensitivity)[1])
+    for sl in chunks(len(q), share=UNCERTAINTY_SHARE):  # one chunk's Jacobian pass at a time
+        T, row = chain_columns(robot, calibration, geometry, q[sl], obs.needed(), frame_measured,
+                               tool_sensitivity)
+        obs.add_rows(row, len(T))
     return obs.result()
 
 
@@ -141,8 +142,8 @@ def observer(robot: RobotModel, calibration) -> "Observer | None":
 
 class Observer:
     """How far a calibration's fixed directions move the TCP along a path, as maxima over the
-    chunks of its chain Jacobian (:func:`~ofpcomp.calibration._uncertainty.chain_jacobian` over
-    :attr:`names`; :func:`~ofpcomp.calibration._uncertainty.chain_uncertainty` can feed it from
+    chunks of its chain Jacobian (:func:`~ofpcomp.calibration._uncertainty.chain_columns` over
+    :meth:`needed`; :func:`~ofpcomp.calibration._uncertainty.chain_uncertainty` can feed it from
     its own pass). The maxima do not depend on how the path is cut."""
 
     def __init__(self, names: list, found: list):
@@ -152,32 +153,43 @@ class Observer:
         self._column = np.zeros((len(found), 2))  # the fixed column alone: position, rotation
         self._along = np.zeros((len(found), 2))  # along v: |position|, |rotation| (gauges)
 
+    def needed(self) -> list:
+        """The parameters whose columns :meth:`add_rows` reads: the fixed ones, and for a gauge
+        every parameter its direction moves."""
+        want = {self.names[i] for _, i, _, _ in self._found}
+        for _, _, v, gauge in self._found:
+            if gauge:
+                want.update(n for n, vk in zip(self.names, v) if vk)
+        return [n for n in self.names if n in want]
+
     def add(self, Jt: np.ndarray) -> None:
         """Take in one chunk's (m, 6, len(names)) chain Jacobian."""
-        self.add_columns(lambda n: Jt[:, :, self.names.index(n)], len(Jt))
+        self.add_rows(lambda n: np.ascontiguousarray(Jt[:, :, self.names.index(n)].T), len(Jt))
 
-    def add_columns(self, column, m: int) -> None:
-        """Take in one chunk of ``m`` points by its columns: ``column(name)`` -> (m, 6), or None
-        for a zero column (:func:`~ofpcomp.calibration._uncertainty.chain_columns`)."""
+    def add_rows(self, row, m: int) -> None:
+        """Take in one chunk of ``m`` points by its columns: ``row(name)`` -> (6, m) rows
+        [dp; dphi] of that parameter's column, or None for a zero column
+        (:func:`~ofpcomp.calibration._uncertainty.chain_columns`)."""
         if not m:
             return
-        zero = np.zeros((m, 6))
-        C = np.stack([zero if (c := column(self.names[i])) is None else c
-                      for _, i, _, _ in self._found], axis=2)  # (m, 6, f)
-        self._column = np.maximum(self._column, np.stack([np.abs(C[:, :3]).max(axis=(0, 1)),
-                                                          np.abs(C[:, 3:]).max(axis=(0, 1))],
+        zero = np.zeros((6, m))
+        C = np.stack([zero if (c := row(self.names[i])) is None else c
+                      for _, i, _, _ in self._found])  # (f, 6, m)
+        self._column = np.maximum(self._column, np.stack([np.abs(C[:, :3]).max(axis=(1, 2)),
+                                                          np.abs(C[:, 3:]).max(axis=(1, 2))],
                                                          axis=1))
         for j, (_, _, v, gauge) in enumerate(self._found):
             if not gauge:  # only its own column counts (result)
                 continue
-            move = np.zeros((m, 6))  # J @ v, column by column in the names' order
+            move = np.zeros((6, m))  # J @ v, column by column in the names' order
             for name, vk in zip(self.names, v):
-                c = column(name) if vk else None
+                c = row(name) if vk else None
                 if c is not None:
                     move += vk * c
+            sq = move * move
             self._along[j] = np.maximum(self._along[j],
-                                        (np.linalg.norm(move[:, :3], axis=1).max(),
-                                         np.linalg.norm(move[:, 3:], axis=1).max()))
+                                        (np.sqrt(sq[0] + sq[1] + sq[2]).max(),
+                                         np.sqrt(sq[3] + sq[4] + sq[5]).max()))
 
     def result(self) -> tuple[list, list]:
         """(blocking, weak) of the points taken in, as :func:`unobservable` returns them."""

@@ -157,26 +157,17 @@ def tcp_uncertainty(robot: RobotModel, geometry: Geometry, q: np.ndarray, mask: 
     chain, C = Chain(robot, geometry), np.asarray(C, float)
     q, axes = np.asarray(q, float), None if axes is None else np.asarray(axes, float)
     out = _empty(len(q))
-    for sl in chunks(len(q), share=UNCERTAINTY_SHARE):  # the (m, 6, 42) Jacobian per chunk
+    for sl in chunks(len(q), share=UNCERTAINTY_SHARE):  # the (k, 6, m) Jacobian per chunk
         T, J = chain.param_jacobian(q[sl], mask)
-        Jp = J[:, :3, :]  # (m, 3, k)
-        S = Jp @ C @ Jp.transpose(0, 2, 1)
-        _fill(out, sl, _from_covariance(S, -T[:, :3, 2] if axes is None
-                                        else axes[sl]))
+        rows = _rows(J)  # (k, 6, m), the parameter columns component-major
+        S = _propagate(rows[:, :3], C)
+        _fill_rows(out, sl, S, (-T[:, :3, 2] if axes is None else axes[sl]).T)
     return out
 
 
 def _empty(n: int, **kw) -> TcpUncertainty:
-    """A TcpUncertainty of ``n`` points to be filled chunk by chunk (:func:`_fill`)."""
+    """A TcpUncertainty of ``n`` points to be filled chunk by chunk (:func:`_fill_rows`)."""
     return TcpUncertainty(np.empty(n), np.empty(n), np.empty(n), np.empty((n, 6)), **kw)
-
-
-_PER_POINT = ("sigma_mm", "normal_mm", "tangential_mm", "covariance_upper")
-
-
-def _fill(out: TcpUncertainty, sl: slice, part: TcpUncertainty) -> None:
-    for f in _PER_POINT:
-        getattr(out, f)[sl] = getattr(part, f)
 
 
 def _full(upper: np.ndarray) -> np.ndarray:
@@ -187,13 +178,56 @@ def _full(upper: np.ndarray) -> np.ndarray:
     return S
 
 
-def _from_covariance(S: np.ndarray, ax: np.ndarray, **kw) -> TcpUncertainty:
-    """TcpUncertainty of (n, 3, 3) covariances and (n, 3) unit tool axes (same frame)."""
-    S = 0.5 * (S + S.transpose(0, 2, 1))
-    tr = np.trace(S, axis1=1, axis2=2)
-    along = np.einsum("ni,nij,nj->n", ax, S, ax)
-    return TcpUncertainty(np.sqrt(np.maximum(tr, 0.0)), np.sqrt(np.maximum(along, 0.0)),
-                          np.sqrt(np.maximum(tr - along, 0.0)), S[:, _UPPER[0], _UPPER[1]], **kw)
+def _rows(J: np.ndarray) -> np.ndarray:
+    """(k, 6, m) component-major columns of a parameter Jacobian (m, 6, k) (no copy when it is
+    the transposed view :meth:`ofpcomp.model.Chain.param_jacobian` returns)."""
+    return np.ascontiguousarray(np.asarray(J).transpose(2, 1, 0))
+
+
+def _propagate(J: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """(3, 3, m) ``S = J C J^T`` per point of component-major position rows ``J`` (k, 3, m)
+    and a (k, k) covariance.
+
+    ``G = C J`` is one matrix product over the chunk ((k, k) by (k, 3 m): each point's entries
+    are the dot products of C's rows with its own columns), then ``S_ab = sum_i J_ai G_ib``
+    row by row over the parameters (the entries a <= b; S is symmetric by construction). The
+    same matrix as a per-point ``J C J^T`` to rounding (tests/test_uncertainty.py holds it to
+    1e-12 relative against the dense (n, 3, k) products)."""
+    k, _, m = J.shape
+    S = np.empty((3, 3, m))
+    if k == 0:
+        S[:] = 0.0
+        return S
+    J = np.ascontiguousarray(J)
+    G = (np.asarray(C, float) @ J.reshape(k, 3 * m)).reshape(k, 3, m)
+    for a, b in zip(*_UPPER):
+        S[a, b] = np.einsum("im,im->m", J[:, a], G[:, b])
+        if a != b:
+            S[b, a] = S[a, b]
+    return S
+
+
+def _rotate(R: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """(3, 3, m) ``R S R^T`` of component-major symmetric matrices ``S`` (3, 3, m), R (3, 3)."""
+    RS = np.einsum("ac,cdm->adm", R, S)
+    out = np.empty_like(S)
+    for a, b in zip(*_UPPER):
+        out[a, b] = RS[a, 0] * R[b, 0] + RS[a, 1] * R[b, 1] + RS[a, 2] * R[b, 2]
+        if a != b:
+            out[b, a] = out[a, b]
+    return out
+
+
+def _fill_rows(out: TcpUncertainty, sl: slice, S: np.ndarray, ax: np.ndarray) -> None:
+    """Fill ``out[sl]`` from component-major (3, 3, m) covariances and (3, m) unit tool axes
+    (the same frame): the trace, its part along the axis and the upper triangle."""
+    tr = S[0, 0] + S[1, 1] + S[2, 2]
+    along = (ax[0] * ax[0]) * S[0, 0] + (ax[1] * ax[1]) * S[1, 1] + (ax[2] * ax[2]) * S[2, 2] \
+        + 2.0 * ((ax[0] * ax[1]) * S[0, 1] + (ax[0] * ax[2]) * S[0, 2] + (ax[1] * ax[2]) * S[1, 2])
+    out.sigma_mm[sl] = np.sqrt(np.maximum(tr, 0.0))
+    out.normal_mm[sl] = np.sqrt(np.maximum(along, 0.0))
+    out.tangential_mm[sl] = np.sqrt(np.maximum(tr - along, 0.0))
+    out.covariance_upper[sl] = S[_UPPER[0], _UPPER[1]].T
 
 
 def chain_jacobian(robot: RobotModel, calibration, geometry: Geometry, q: np.ndarray,
@@ -220,13 +254,14 @@ def chain_jacobian(robot: RobotModel, calibration, geometry: Geometry, q: np.nda
 def chain_columns(robot: RobotModel, calibration, geometry: Geometry, q: np.ndarray, names,
                   frame_measured: bool, tool_sensitivity: dict | None):
     """One pass of the chain's parameter Jacobian for the calibration parameters ``names``
-    (as :func:`chain_jacobian`, without making its (n, 6, len(names)) array).
+    (as :func:`chain_jacobian`, without making its (n, 6, len(names)) array), component-major.
 
     Returns
     -------
     T : (n, 4, 4) ``meas_T_tcp``
-    column : ``column(name)`` -> (n, 6) the Jacobian's column of that parameter (a view), or
-        None where the TCP does not move with it (a zero column of :func:`chain_jacobian`)
+    row : ``row(name)`` -> (6, n) the Jacobian's column of that parameter as rows [dp; dphi]
+        (contiguous, a view of the pass's columns), or None where the TCP does not move with it
+        (a zero column of :func:`chain_jacobian`)
     """
     g = Geometry(geometry.dh, calibration.measurement_frame, geometry.tool)
     mask = np.zeros(N_FULL, bool)
@@ -234,17 +269,18 @@ def chain_columns(robot: RobotModel, calibration, geometry: Geometry, q: np.ndar
         if n in NAMES[:30] or (frame_measured and n in NAMES[30:36]):
             mask[NAMES.index(n)] = True
     T, Jm = Chain(robot, g).param_jacobian(q, mask)  # its columns do not depend on the mask
+    cols = _rows(Jm)  # (k, 6, n)
     col = {NAMES[i]: c for c, i in enumerate(np.flatnonzero(mask))}
     tool = tool_sensitivity or {}
     R_fl = T[:, :3, :3] @ g.tool_matrix[:3, :3].T if tool else None
 
-    def column(n):
+    def row(n):
         if n in tool:  # the tool fitted onto the reflectors moves with it
             d = np.asarray(tool[n], float)
-            return np.concatenate([R_fl @ d[:3], R_fl @ d[3:]], axis=1)
-        return Jm[:, :, col[n]] if n in col else None
+            return np.ascontiguousarray(np.concatenate([R_fl @ d[:3], R_fl @ d[3:]], axis=1).T)
+        return cols[col[n]] if n in col else None
 
-    return T, column
+    return T, row
 
 
 def chain_jacobians(robot: RobotModel, calibration, geometry: Geometry, q: np.ndarray,
@@ -253,15 +289,15 @@ def chain_jacobians(robot: RobotModel, calibration, geometry: Geometry, q: np.nd
     (T (n, 4, 4), [J (n, 6, len(names)) per list]), each J the same bytes as
     :func:`chain_jacobian` of its list."""
     sets = [list(names) for names in name_sets]
-    T, column = chain_columns(robot, calibration, geometry, q, [n for s in sets for n in s],
-                              frame_measured, tool_sensitivity)
+    T, row = chain_columns(robot, calibration, geometry, q, [n for s in sets for n in s],
+                           frame_measured, tool_sensitivity)
     out = []
     for names in sets:
         J = np.zeros((len(T), 6, len(names)))
         for j, n in enumerate(names):
-            c = column(n)
-            if c is not None:
-                J[:, :, j] = c
+            r = row(n)
+            if r is not None:
+                J[:, :, j] = r.T
         out.append(J)
     return T, out
 
@@ -292,27 +328,28 @@ def chain_uncertainty(robot: RobotModel, calibration, geometry: Geometry, q: np.
     R = xyzwpr_to_matrix(calibration.measurement_frame)[:3, :3].T  # base_R_meas
     out = _empty(n, leaves_out=list(leaves_out))
     sigma = {"parameters": np.empty(n), **({} if workpiece is None else {"workpiece": np.empty(n)})}
-    every = list(names) if observe is None else [*names, *observe.names]
-    for sl in chunks(n, share=UNCERTAINTY_SHARE):  # the (m, 6, k) Jacobian of one chunk at a time
-        T, column = chain_columns(robot, calibration, geometry, q[sl], every, frame_measured,
-                                  tool_sensitivity)
+    every = list(names) if observe is None else [*names, *observe.needed()]
+    for sl in chunks(n, share=UNCERTAINTY_SHARE):  # the (k, 6, m) Jacobian of one chunk at a time
+        T, row = chain_columns(robot, calibration, geometry, q[sl], every, frame_measured,
+                               tool_sensitivity)
         if observe is not None:  # its columns, without a Jacobian array of its own
-            observe.add_columns(column, len(T))
-        J = np.zeros((len(T), 6, len(names)))  # as chain_jacobian makes it
+            observe.add_rows(row, len(T))
+        m = len(T)
+        J = np.zeros((len(names), 3, m))  # the position rows on the part, in names' order
         for j, name in enumerate(names):
-            c = column(name)
-            if c is not None:
-                J[:, :, j] = c
-        J = J[:, :3]  # the position on the part
-        S = J @ C @ J.transpose(0, 2, 1)
-        sigma["parameters"][sl] = np.sqrt(np.maximum(np.trace(S, axis1=1, axis2=2), 0))
+            r = row(name)
+            if r is not None:
+                J[j] = r[:3]
+        S = _propagate(J, C)
+        del J
+        sigma["parameters"][sl] = np.sqrt(np.maximum(S[0, 0] + S[1, 1] + S[2, 2], 0))
         if workpiece is not None:
             Sw = workpiece.point_covariance(T[:, :3, 3])
             sigma["workpiece"][sl] = np.sqrt(np.trace(Sw, axis1=1, axis2=2))
-            S = S + Sw
-        S = R @ S @ R.T
+            S = S + 0.5 * (Sw + Sw.transpose(0, 2, 1)).transpose(1, 2, 0)
+        S = _rotate(R, S)
         ax = -(T[:, :3, 2] @ R.T) if axes is None else axes[sl]
-        _fill(out, sl, _from_covariance(S, ax))
+        _fill_rows(out, sl, S, ax.T)
     out.components = {k: float(np.mean(v)) for k, v in sigma.items()}
     return out
 
