@@ -581,21 +581,34 @@ class _ChunkedIK:
         return out
 
 
+#: whole-path solutions the rotation search tries, best sampled candidate first, before it
+#: settles for the one with the fewest blocking points
+ROTATION_TRIES = 4
+#: cells per unit of the rotation search's feature space (positions over the path's size, unit
+#: axes) in which each first point stands for the others: the pool it samples from
+SAMPLE_GRID = 128
+#: largest pool the farthest-point sampling runs over (a coarser grid beyond)
+SAMPLE_POOL = 20000
+
+
 def search_rotation(robot, path: ToolPath, cell: Cell, step_deg: float = 20.0,
                     max_points: int = 100):
     """Tool rotation about the tool axis (and branch) with the best margins.
 
     The rotations -180..180 deg in ``step_deg`` steps times the candidate branches are scored
-    together in one batch on at most ``max_points`` evenly spaced points of the path (blocking
-    points first, then near-singular points, then the smallest limit / wrist margin); the winner
-    is solved on the whole path.
+    together in one batch on at most ``max_points`` points spread over the path's geometry
+    (:func:`rotation_samples`) and the point after each (blocking points first, then
+    near-singular points, then the smallest limit / wrist margin; a joint step is judged only
+    between a sample and the point after it, a real step of the path). The best is solved on
+    the whole path; if it blocks there, the next ones (:data:`ROTATION_TRIES` in all) are
+    tried, and the first that does not block - else the one with the fewest blocking points -
+    is taken.
 
     Returns
     -------
     (PathIK, base_T_tcp (n, 4, 4))
     """
-    n = len(path.positions)
-    sub = np.unique(np.linspace(0, n - 1, min(n, max_points)).round().astype(int))
+    sub = _with_successors(rotation_samples(path.positions, path.axes, max_points), len(path))
     sub_path = ToolPath(path.positions[sub], path.axes[sub])
     # the reference direction belongs to the whole path, not to the sample
     ref_cell = replace(cell, x_reference=reference_direction(-path.axes, cell.x_reference))
@@ -608,12 +621,88 @@ def search_rotation(robot, path: ToolPath, cell: Cell, step_deg: float = 20.0,
     q = unwrap_turns(robot, qb)
     reach = br.reachable[:, cand].reshape(len(rots), m, len(cand)).transpose(0, 2, 1)
     W = None if br.wrist_centre is None else br.wrist_centre.reshape(len(rots), 1, m, 3)
-    i = _best(_evaluate(robot, q, reach, W, ref_cell, _link_sample(path, sub)))
-    rot, b = float(rots[i // len(cand)]), cand[i % len(cand)]
-    T = make_targets(path, ref_cell, rot)
-    pik = path_ik(robot, T, ref_cell, branch=b, cutting=_cutting(path))
-    pik.tool_rotation_deg = rot
-    return pik, T
+    ev = _evaluate(robot, q, reach, W, ref_cell, _link_sample(path, sub))
+    best = None
+    for k, i in enumerate(_ranked(ev.score(), ROTATION_TRIES)):
+        rot, b = float(rots[i // len(cand)]), cand[i % len(cand)]
+        T = make_targets(path, ref_cell, rot)
+        pik = path_ik(robot, T, ref_cell, branch=b, cutting=_cutting(path))
+        pik.tool_rotation_deg = rot
+        blocking = len(np.unique(np.concatenate(
+            [np.asarray(x.indices, int) for x in pik.issues if x.blocking] + [np.empty(0, int)])))
+        if best is None or blocking < best[0]:
+            best = (blocking, pik, T)
+        if not blocking:
+            break
+    return best[1], best[2]
+
+
+def rotation_samples(positions: np.ndarray, axes: np.ndarray, max_points: int = 100) -> np.ndarray:
+    """(k,) ascending indices of at most ``max_points`` points spread over a path's geometry:
+    where the rotation search scores its candidates.
+
+    Each point is a feature ``[position / size, axis]`` (size: the diagonal of the positions'
+    box, at least 1 mm); of the points in one cell of a :data:`SAMPLE_GRID` grid of that space
+    the first stands for all (a path that passes a place many times - back-and-forth sweeps, a
+    CAM path of many passes - counts it once; the grid is coarsened while the pool exceeds
+    :data:`SAMPLE_POOL`). The samples are the path's first and last points and the extremes of
+    every feature (the reach, the tilts), then farthest-point sampling over the pool (the next
+    sample is the one farthest from all chosen; ties to the lower index). Index-even samples of
+    a many-pass path alias to a few places; these do not depend on how often a place is passed.
+    """
+    n = len(positions)
+    if n <= max_points:
+        return np.arange(n)
+    cols = [positions[:, d] for d in range(3)] + [axes[:, d] for d in range(3)]
+    lo = np.array([c.min() for c in cols[:3]])
+    size = max(float(np.linalg.norm([c.max() for c in cols[:3]] - lo)), 1.0)
+
+    def features(idx):
+        return np.concatenate([(positions[idx] - lo) / size, axes[idx]], axis=1)
+
+    grid = SAMPLE_GRID
+    while True:
+        # each point's cell as one number (exact in float64: below (2 grid + 1)^6 < 2^53)
+        key = np.zeros(n)
+        for d, c in enumerate(cols):
+            key *= 2 * grid + 1
+            key += np.floor((c - lo[d]) * (grid / size)) if d < 3 else np.floor((c + 1.0) * grid)
+        pool = np.sort(np.unique(key, return_index=True)[1])
+        if len(pool) <= SAMPLE_POOL or grid <= 1:
+            break
+        grid //= 2
+    seeds = np.r_[0, n - 1, [c.argmin() for c in cols], [c.argmax() for c in cols]]
+    seeds = seeds[np.sort(np.unique(seeds, return_index=True)[1])][:max_points]
+    F = features(pool)
+    chosen = list(seeds)
+    dist = np.full(len(pool), np.inf)
+    for i in seeds:
+        dist = np.minimum(dist, np.linalg.norm(F - features([i])[0], axis=1))
+    while len(chosen) < max_points:
+        j = int(np.argmax(dist))
+        if not dist[j] > 0.0:  # every place of the pool is sampled
+            break
+        chosen.append(int(pool[j]))
+        dist = np.minimum(dist, np.linalg.norm(F - F[j], axis=1))
+    return np.unique(np.asarray(chosen, int))
+
+
+def _with_successors(sub: np.ndarray, n: int) -> np.ndarray:
+    """(k,) ascending: the samples ``sub`` and the point after each (a real step of the path)."""
+    return np.unique(np.r_[sub, sub[sub + 1 < n] + 1])
+
+
+def _ranked(score: tuple, k: int) -> list[int]:
+    """The indices (into the flattened leading dims) of the ``k`` best candidates of a
+    :meth:`_Evaluation.score`, best first (each the :func:`_best_of` of those not yet taken)."""
+    blocking, singular, neg_close = (np.ravel(x).astype(float) for x in score)
+    order: list[int] = []
+    for _ in range(min(k, len(blocking))):
+        i = _best_of(blocking, singular, neg_close)
+        order.append(i)
+        blocking = blocking.copy()
+        blocking[i] = np.inf  # taken: behind every other candidate
+    return order
 
 
 def nominal_path(robot: RobotModel, path: ToolPath, cell: Cell) -> tuple[PathIK, np.ndarray]:
@@ -633,11 +722,13 @@ def nominal_path(robot: RobotModel, path: ToolPath, cell: Cell) -> tuple[PathIK,
 
 
 def _link_sample(path: ToolPath, sub: np.ndarray) -> np.ndarray:
-    """(m,) bool link flags of sampled points ``sub`` for the rotation search: a sampled step
-    that starts or ends at a RAPID point is not judged for jumps (it may hold the link's swing).
-    The search only ranks candidates; the winner is judged move by move on the whole path."""
+    """(m,) bool link flags of sampled points ``sub`` (ascending) for the rotation search: the
+    step into a sample is judged for jumps only from the point just before it on the path, and
+    not into a RAPID point (a rapid link may swing, as on the whole path). The search only ranks
+    candidates; the chosen one is judged move by move on the whole path."""
+    sub = np.asarray(sub, int)
     rapid = ~_cutting(path)[sub]
-    return np.r_[rapid[0], rapid[1:] | rapid[:-1]]
+    return np.r_[True, (np.diff(sub) != 1) | rapid[1:]]
 
 
 def _cutting(path: ToolPath) -> np.ndarray:
