@@ -22,15 +22,18 @@ from __future__ import annotations
 CHUNK_POINTS = 6 * 8192
 
 
-def chunks(n: int, size: int | None = None, *, share: int = 1) -> list[slice]:
+def chunks(n: int, size: int | None = None, *, share: int = 1,
+           most: int | None = None) -> list[slice]:
     """Slices covering ``range(n)`` in order, each at most ``size`` (default
-    :data:`CHUNK_POINTS` // ``share``, at least 1) long; none for ``n == 0``.
+    :data:`CHUNK_POINTS` // ``share``, at least 1; at most ``most`` when given) long; none for
+    ``n == 0``.
 
     ``share``: a stage whose per-point temporaries are several times those the default chunk
     was sized for (a parameter Jacobian of (6, 42) per point, the link frames of the torque
     model) takes a share of it; 6 gives the forward kinematics' own chunk, so the products
     still start where a whole-path pass starts its own."""
     size = int(max(CHUNK_POINTS // int(share), 1) if size is None else size)
+    size = size if most is None else min(size, int(most))
     if size < 1:
         raise ValueError(f"chunk size must be >= 1, got {size}")
     return [slice(s, min(s + size, n)) for s in range(0, n, size)]

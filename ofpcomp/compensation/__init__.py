@@ -18,6 +18,7 @@ __getattr__, __dir__, __all__ = exports(__name__, {
     "program_frames": "_cartesian",
     "program_positions": "_cartesian",
     "prove_cartesian": "_cartesian",
+    "read_back_cartesian": "_cartesian",
     "real_speed_ratio": "_cartesian",
     "resolve_positions": "_pipeline",
     "readback_figures": "_pipeline",

@@ -39,7 +39,8 @@ import numpy as np
 from ofpcomp.base import InputError, SafetyError, chunks, invert, release_freed_memory
 from ofpcomp.compensation._deviation import Deviation, deviation
 from ofpcomp.compensation._limits import SPEED_UNITS_MM_S, WHOLE_SPEED_UNITS
-from ofpcomp.model import Chain, branch_index, ik_config, pose_error, refine
+from ofpcomp.model import (Chain, ConfigIK, branch_index, ik_config, ik_config_chunks, pose_error,
+                           refine)
 
 #: mm: theoretical segments shorter than this keep the feed as programmed speed (module docstring)
 MIN_SEGMENT_MM = 0.01
@@ -164,6 +165,13 @@ def _refuse_too_fast(job, speed: np.ndarray, feed_mm_s: np.ndarray, max_tcp_spee
 
 #: largest relative error of the real TCP speed against the CAM feed on a cutting segment
 SPEED_TOLERANCE = 0.01
+#: points in a chunk of the read-back proof (at most; :data:`ofpcomp.base.CHUNK_POINTS` when
+#: that is smaller): the forward kinematics' own chunk, so every chunk starts where a
+#: whole-path pass starts one of its own (:mod:`ofpcomp.base._chunks`). The IK's branches, the
+#: float32 step's Jacobians and the poses of a chunk take ~4 kB a point: ~200 MB in a chunk of
+#: CHUNK_POINTS, on top of the read program and the results (``benchmarks/memory.py``), ~35 MB
+#: in one of these; the same results for any chunk size
+PROOF_POINTS = 8192
 #: deg: a read-back joint further than this from the compensated one is another solution or turn
 JOINT_TOLERANCE_DEG = 1.0
 
@@ -229,7 +237,7 @@ def program_positions(robot, read, base_T_user: np.ndarray, flange_T_tcp: np.nda
     rows = np.flatnonzero(cart)
     every = cart.all()   # a Cartesian program: the read arrays themselves, no copies
     window = None if read.joint_window_deg is None else (
-        read.joint_window_deg if every else read.joint_window_deg[cart])
+        read.joint_window_deg if every else read.joint_window_deg[rows])
     branch = np.asarray(read.branch) if every else np.asarray(read.branch)[cart]
     res = ik_config(robot, flange_poses(T, rows, base_T_user, flange_T_tcp), branch, window)
     if every:   # every row the IK's (the read joints are NaN there): no second (n, 6) array
@@ -244,12 +252,15 @@ def flange_poses(user_T_tcp: np.ndarray, rows: np.ndarray, base_T_user: np.ndarr
     """``f(s)`` -> (m, 4, 4): the controller's flange poses ``base_T_user @ user_T_tcp[rows[s]]
     @ inv(flange_T_tcp)`` of a slice ``s`` of the rows ``rows`` (k,) (what
     :func:`ofpcomp.model.ik_config` takes chunk by chunk); ``poses`` (optional) turns the
-    chunk of TCP poses (m, 4, 4) into the poses used (:func:`float32_poses`). Each point's
-    products are those of the whole-path products, point by point."""
+    chunk of TCP poses (m, 4, 4) into the poses used (:func:`float32_poses`). ``rows`` None:
+    every row (``user_T_tcp[s]``). Each point's products are those of the whole-path products,
+    point by point; ``user_T_tcp`` is only indexed by rows (any object ``obj[rows]`` ->
+    (m, 4, 4) does)."""
     tcp_T_flange = invert(flange_T_tcp)[None]
 
     def chunk(s: slice) -> np.ndarray:
-        user = user_T_tcp[rows[s]] if poses is None else poses(user_T_tcp[rows[s]])
+        user = user_T_tcp[s if rows is None else rows[s]]
+        user = user if poses is None else poses(user)
         return base_T_user[None] @ user @ tcp_T_flange
 
     return chunk
@@ -293,22 +304,36 @@ def float32_joints(robot, read, base_T_user: np.ndarray, flange_T_tcp: np.ndarra
     of the float32 poses on random poses of every bundled arm."""
     cart = np.flatnonzero(np.asarray(read.cartesian, bool))
     J32 = np.array(J, float)
-    pose = flange_poses(read.user_T_tcp, cart, base_T_user, flange_T_tcp, float32_poses)
-    nominal = Chain(robot)
-    reach = (np.abs(robot.dh[1]).sum() + np.abs(robot.dh[2]).sum()
-             + np.linalg.norm(robot.flange[:3, 3]))
+    step = _Float32Step(robot, flange_poses(read.user_T_tcp, cart, base_T_user, flange_T_tcp,
+                                            float32_poses))
     for s in chunks(len(cart)):
-        target, q = pose(s), res.q[s]
-        T, jac = nominal.joint_jacobian(q)
+        J32[cart[s]] = step(s, res.q[s])[0]
+    return J32
+
+
+class _Float32Step:
+    """``step(s, q)`` -> (J32 (m, 6) deg, the nominal flange poses at ``q`` (m, 4, 4)): the
+    :func:`float32_joints` of the rows ``s`` of the float32 flange poses ``pose(s)`` from their
+    IK joints ``q`` (m, 6) model rad (the poses at ``q`` come with the Newton step's Jacobian:
+    the read-back's nominal TCP, no second forward pass)."""
+
+    def __init__(self, robot, pose):
+        self.robot, self.pose, self.nominal = robot, pose, Chain(robot)
+        self.reach = (np.abs(robot.dh[1]).sum() + np.abs(robot.dh[2]).sum()
+                      + np.linalg.norm(robot.flange[:3, 3]))
+
+    def __call__(self, s: slice, q: np.ndarray):
+        robot, target = self.robot, self.pose(s)
+        T, jac = self.nominal.joint_jacobian(q)
         dq = np.linalg.solve(jac, pose_error(target, T)[..., None])[..., 0]
+        del jac
         q = q + dq
         step = np.abs(dq).sum(axis=1) ** 2 / 2
-        far = ~((reach * step <= FLOAT32_STEP_TOL_MM) & (step <= FLOAT32_STEP_TOL_RAD))
+        far = ~((self.reach * step <= FLOAT32_STEP_TOL_MM) & (step <= FLOAT32_STEP_TOL_RAD))
         if far.any():
             q[far] = refine(robot, target[far], q[far], None, tol_mm=1e-12, tol_rad=1e-14,
                             max_iter=5).q
-        J32[cart[s]] = np.rad2deg(robot.to_controller(q))
-    return J32
+        return np.rad2deg(robot.to_controller(q)), T
 
 
 def prove_cartesian(job, read, feed_mm_s: np.ndarray, fk_real, judged: np.ndarray | None = None):
@@ -319,7 +344,8 @@ def prove_cartesian(job, read, feed_mm_s: np.ndarray, fk_real, judged: np.ndarra
     (n,) bool, the moves whose speed is judged (default all; :func:`check_speed`).
 
     Returns (joints_deg (n, 6), joints_deg as a 32-bit controller holds the poses,
-    CartesianProof).
+    CartesianProof). :func:`read_back_cartesian` is the same proof with the rounding measured
+    in the same pass and no whole-path float32 joints (what the pipeline runs).
 
     Raises
     ------
@@ -327,57 +353,151 @@ def prove_cartesian(job, read, feed_mm_s: np.ndarray, fk_real, judged: np.ndarra
         A position the controller's IK refuses in its written configuration, a solution other
         than the compensated one, or a real TCP speed off the feed by more than 1 %.
     """
-    robot, cell = job.robot, job.cell
-    where = read.files[0] if read.files else None
-    base_T_user, flange_T_tcp, frames = program_frames(read, cell.base_T_user, cell.flange_T_tcp)
-    J, res = program_positions(robot, read, base_T_user, flange_T_tcp)
-    release_freed_memory()  # the IK's chunk temporaries (ofpcomp.base.release_freed_memory)
-    if res is not None and not res.ok.all():
-        raise SafetyError("the controller's IK of the written positions in their written "
-                          f"configuration refuses {res.refused()}", file=where)
-    J32 = J if res is None else float32_joints(robot, read, base_T_user, flange_T_tcp, J, res)
-    del res
-    release_freed_memory()  # the float32 step's
-    J_comp = job.controller_joints_deg
-    jerr = np.abs(J - J_comp).max(axis=1)
-    if not (jerr <= JOINT_TOLERANCE_DEG).all():
-        i = int(np.argmax(~(jerr <= JOINT_TOLERANCE_DEG)))
-        raise SafetyError(f"point {i + 1}: the controller's IK of the written position gives "
-                          f"joints {_fmt(J[i])} deg, not the compensated {_fmt(J_comp[i])} deg "
-                          "(another solution or turn)", file=where)
-    del J_comp
-    path, p_prog, p_real = _real_path(job, J, fk_real, flange_T_tcp)
-    ratio = speed_ratio(job, read, p_prog, p_real, feed_mm_s)
-    if judged is not None:
-        ratio[~judged] = np.nan
-    check_speed(job, read, ratio, feed_mm_s,
-                np.ones(len(ratio), bool) if judged is None else judged)
-    return J, J32, CartesianProof(J, jerr, path, ratio, frames)
+    run = _ProofRun(job, read, fk_real, keep_float32=True)
+    proof = run.prove(feed_mm_s, judged)
+    return proof.joints_deg, run.J32, proof
 
 
-def _real_path(job, J_deg: np.ndarray, fk_real, flange_T_tcp: np.ndarray):
-    """(Deviation of the identified robot's TCP at controller joints ``J_deg`` (n, 6) from the
-    theoretical path, the controller's nominal TCP positions (n, 3), the identified robot's
-    (n, 3)), chunk by chunk (no whole-path pose or model-joint arrays; each point computed on
-    its own)."""
-    n = len(J_deg)
-    robot = job.robot
-    axes = job.axes_base()
-    path = Deviation(np.empty((n, 3)), np.empty(n), np.empty(n), np.empty(n), np.empty(n))
-    p_prog, p_real = np.empty((n, 3)), np.empty((n, 3))
-    nominal = Chain(job.robot)
-    for s in chunks(n):
-        q = robot.from_controller(np.deg2rad(J_deg[s]))
-        T_real = fk_real(q)
-        d = deviation(job.base_T_tcp[s], T_real, axes[s])
-        for f in ("vector", "norm", "normal", "tangential", "angle_deg"):
-            getattr(path, f)[s] = getattr(d, f)
-        p_real[s] = T_real[:, :3, 3]
-        p_prog[s] = (nominal.fk(q) @ flange_T_tcp)[:, :3, 3]  # the controller's nominal TCP
-    return path, p_prog, p_real
+def read_back_cartesian(job, read, feed_mm_s: np.ndarray, judged: np.ndarray | None = None):
+    """(CartesianProof, rounding, rounding_float32): :func:`prove_cartesian` through the job's
+    identified robot (:meth:`~ofpcomp.compensation.CompensationJob.fk_real`) and, in the same
+    pass, the :class:`~ofpcomp.compensation.CheckedProgram` roundings: where the identified
+    chain (``Chain(robot, identified)``, no sag) puts the TCP at the joints read back and at
+    their float32 ones against the solved joints (the bytes of
+    :func:`~ofpcomp.compensation._deviation.fk_deviations` of them, ``tests/test_cartesian_stream.py``).
+
+    One chunk at a time (:func:`ofpcomp.base.chunks`): the IK of the poses read, the float32
+    step, the real path, the speeds and the roundings, so the whole-path arrays are the
+    results alone (no pose, float32-joint or position arrays of the whole path); the
+    identified poses at the joints read serve both the real path and the rounding when the
+    real robot is the identified chain (no compliance, no residual model). Raises as
+    :func:`prove_cartesian`."""
+    chain = Chain(job.robot, job.identified)
+    same = job.compliance is None and job.residual is None
+    run = _ProofRun(job, read, job.fk_real, rounding=chain, real_is_chain=same)
+    proof = run.prove(feed_mm_s, judged)
+    return proof, run.rounding, run.rounding32
 
 
-def check_speed(job, read, ratio: np.ndarray, feed_mm_s: np.ndarray, judged: np.ndarray) -> None:
+class _ProofRun:
+    """The read-back proof of one program, chunk by chunk (:func:`read_back_cartesian`).
+
+    ``rounding``: the chain the roundings are measured through (None: none); ``real_is_chain``
+    ``fk_real`` is that chain's forward kinematics (its poses reused); ``keep_float32`` keep
+    the (n, 6) float32 joints (``J32``)."""
+
+    def __init__(self, job, read, fk_real, rounding=None, real_is_chain: bool = False,
+                 keep_float32: bool = False):
+        self.job, self.read, self.fk_real = job, read, fk_real
+        self.chain, self.real_is_chain, self.keep_float32 = rounding, real_is_chain, keep_float32
+        self.where = read.files[0] if read.files else None
+        self.base_T_user, self.flange_T_tcp, self.frames = program_frames(
+            read, job.cell.base_T_user, job.cell.flange_T_tcp)
+        self.J32 = self.rounding = self.rounding32 = None
+
+    def prove(self, feed_mm_s: np.ndarray, judged):
+        job, read, robot = self.job, self.read, self.job.robot
+        n = len(read.cartesian)
+        J, code = np.empty((n, 6)), np.zeros(n, np.int8)
+        jerr, ratio = np.empty(n), np.full(n, np.nan)
+        path = Deviation.empty(n)
+        if self.chain is not None:
+            self.rounding, self.rounding32 = Deviation.empty(n), Deviation.empty(n)
+        if self.keep_float32:
+            self.J32 = np.empty((n, 6))
+        axes = job.axes_base()
+        speeds, cut = read_speeds_mm_s(read), _cutting(job)
+        v = speeds[0]
+        feed = np.asarray(feed_mm_s, float)
+        last = None  # the nominal and real TCP of the chunk before's last point
+        for s, code_s, J_s, float32 in self._joints(n):
+            code[s], J[s] = code_s, J_s
+            if (code != 0).any():  # refused: the IK of the rest only, to name every point
+                continue
+            J32_s, T_nom = float32()
+            if self.keep_float32:
+                self.J32[s] = J32_s
+            jerr[s] = np.abs(J_s - np.rad2deg(robot.to_controller(job.compensation.q[s]))).max(
+                axis=1)
+            q = robot.from_controller(np.deg2rad(J_s))
+            T_real = self.fk_real(q)
+            path.put(s, deviation(job.base_T_tcp[s], T_real, axes[s]))
+            # the segments' lengths (segment_lengths), the chunk before's last point carried
+            p = np.stack([(T_nom @ self.flange_T_tcp)[:, :3, 3], T_real[:, :3, 3]])
+            ext = p if last is None else np.concatenate([last, p], axis=1)
+            L_prog, L_real = np.zeros((2, len(J_s)))
+            L = np.linalg.norm(np.diff(ext, axis=1), axis=2)
+            L_prog[len(J_s) - L.shape[1]:], L_real[len(J_s) - L.shape[1]:] = L
+            last = p[:, -1:]
+            c = cut[s]
+            ratio[s][c] = v[s][c] * L_real[c] / L_prog[c] / feed[s][c]   # as speed_ratio
+            if self.chain is not None:
+                self._round(s, q, T_real, J32_s, axes[s])
+            del T_real, T_nom, q, J32_s
+        release_freed_memory()  # the chunks' temporaries (ofpcomp.base.release_freed_memory)
+        if (code != 0).any():
+            raise SafetyError("the controller's IK of the written positions in their written "
+                              f"configuration refuses {ConfigIK(J, J, code, code).refused()}",
+                              file=self.where)
+        if not (jerr <= JOINT_TOLERANCE_DEG).all():
+            i = int(np.argmax(~(jerr <= JOINT_TOLERANCE_DEG)))
+            J_comp = np.rad2deg(robot.to_controller(job.compensation.q[i:i + 1]))[0]
+            raise SafetyError(f"point {i + 1}: the controller's IK of the written position gives "
+                              f"joints {_fmt(J[i])} deg, not the compensated {_fmt(J_comp)} deg "
+                              "(another solution or turn)", file=self.where)
+        if judged is not None:
+            ratio[~judged] = np.nan
+        check_speed(job, read, ratio, feed, np.ones(n, bool) if judged is None else judged,
+                    speeds, cut)
+        return CartesianProof(J, jerr, path, ratio, self.frames)
+
+    def _round(self, s: slice, q: np.ndarray, T_real: np.ndarray, J32_s: np.ndarray, axes):
+        """The roundings of the points ``s``: the identified TCP at the joints read (model
+        ``q``; ``T_real`` when that is the chain's) and at the float32 ones against the
+        solved joints' (the arithmetic of fk_deviations)."""
+        robot, chain = self.job.robot, self.chain
+        T_solved = chain.fk(self.job.compensation.q[s])
+        T_read = T_real if self.real_is_chain else chain.fk(q)
+        self.rounding.put(s, deviation(T_solved, T_read, axes))
+        del T_read
+        q32 = robot.from_controller(np.deg2rad(np.asarray(J32_s, np.float64)))
+        self.rounding32.put(s, deviation(T_solved, chain.fk(q32), axes))
+
+    def _joints(self, n: int):
+        """Yields ``(s, IK status (m,) int8, J (m, 6) deg, float32)`` for the slices ``s`` of
+        the points in order, ``float32()`` -> (J32 (m, 6) deg, the nominal flange poses at the
+        joints (m, 4, 4)). An all-Cartesian program is solved chunk by chunk
+        (:func:`ofpcomp.model.ik_config_chunks`, the float32 step on each chunk's joints); a
+        program with joint targets is solved whole first (:func:`program_positions`,
+        :func:`float32_joints`)."""
+        robot, read = self.job.robot, self.read
+        cart = np.asarray(read.cartesian, bool)
+        if cart.all():
+            parts = ik_config_chunks(robot, flange_poses(
+                read.user_T_tcp, None, self.base_T_user, self.flange_T_tcp),
+                np.asarray(read.branch), read.joint_window_deg, most=PROOF_POINTS)
+            step = _Float32Step(robot, flange_poses(read.user_T_tcp, None, self.base_T_user,
+                                                    self.flange_T_tcp, float32_poses))
+            for s, part in parts:
+                yield s, part.code, part.joints_deg, lambda s=s, q=part.q: step(s, q)
+            return
+        J, res = program_positions(robot, read, self.base_T_user, self.flange_T_tcp)
+        release_freed_memory()  # the IK's chunk temporaries
+        code = np.zeros(n, np.int8)
+        if res is not None:
+            code[cart] = res.code
+        ok = res is None or res.ok.all()
+        J32 = J if res is None or not ok else float32_joints(
+            robot, read, self.base_T_user, self.flange_T_tcp, J, res)
+        del res
+        nominal = Chain(robot)
+        for s in chunks(n, most=PROOF_POINTS):
+            yield s, code[s], J[s], lambda s=s: (
+                J32[s], nominal.fk(robot.from_controller(np.deg2rad(J[s]))))
+
+
+def check_speed(job, read, ratio: np.ndarray, feed_mm_s: np.ndarray, judged: np.ndarray,
+                speeds: tuple | None = None, cutting: np.ndarray | None = None) -> None:
     """Refuse a program whose real TCP speed ``ratio`` (n,) (:func:`real_speed_ratio`) is off
     the CAM feed by more than :data:`SPEED_TOLERANCE` on a cutting segment among ``judged``
     (n,) bool (the moves whose programmed speed is a TCP speed on a straight line).
@@ -387,14 +507,17 @@ def check_speed(job, read, ratio: np.ndarray, feed_mm_s: np.ndarray, judged: np.
     a 1 % correction, and the writer names such points in its warnings. The figure reported
     (``speed_error_max``) is the real error, that slack included.
 
+    ``speeds`` (:func:`read_speeds_mm_s` of ``read``) and ``cutting`` (:func:`_cutting` of the
+    job) when the caller has them already.
+
     Raises
     ------
     SafetyError
         Naming the first point off, the speed read back and how many segments are off.
     """
-    cut = judged & _cutting(job)
+    cut = judged & (_cutting(job) if cutting is None else cutting)
     v = ratio * np.asarray(feed_mm_s, float)
-    v_read, step = read_speeds_mm_s(read)
+    v_read, step = read_speeds_mm_s(read) if speeds is None else speeds
     with np.errstate(divide="ignore", invalid="ignore"):
         slack = np.where(step > 0, 0.5 * step / v_read, 0.0)
     off = cut & ~(np.abs(ratio - 1.0) <= SPEED_TOLERANCE + slack)
@@ -411,12 +534,18 @@ def read_speeds_mm_s(read) -> tuple[np.ndarray, np.ndarray]:
     """``(speed (n,), step (n,))`` in mm/s of a program read back: its speeds in their units
     (:data:`~ofpcomp.compensation._limits.SPEED_UNITS_MM_S`; NaN where not a TCP speed) and
     the finest step the unit holds (:data:`~ofpcomp.compensation._limits.WHOLE_SPEED_UNITS`;
-    0 where the value has decimals)."""
-    names, inverse = np.unique(np.asarray(read.speed_unit, dtype=str), return_inverse=True)
+    0 where the value has decimals). The units are looked up chunk by chunk (no whole-path
+    sorted copy of the unit strings)."""
     n = len(read.speed)
-    factor = np.array([SPEED_UNITS_MM_S.get(u, np.nan) for u in names])[inverse].reshape(n)
-    whole = np.array([u in WHOLE_SPEED_UNITS for u in names], bool)[inverse].reshape(n)
-    return np.asarray(read.speed, float) * factor, np.where(whole, factor, 0.0)
+    factor, step = np.empty(n), np.empty(n)
+    units = np.asarray(read.speed_unit)
+    for s in chunks(n):
+        names, inverse = np.unique(np.asarray(units[s], dtype=str),
+                                   return_inverse=True)
+        f = np.array([SPEED_UNITS_MM_S.get(u, np.nan) for u in names])[inverse].reshape(-1)
+        whole = np.array([u in WHOLE_SPEED_UNITS for u in names], bool)[inverse].reshape(-1)
+        factor[s], step[s] = f, np.where(whole, f, 0.0)
+    return np.asarray(read.speed, float) * factor, step
 
 
 def _cutting(job) -> np.ndarray:

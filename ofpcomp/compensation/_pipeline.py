@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from ofpcomp.compensation._cartesian import (CartesianProof, cartesian_targets, check_speed,
-                                             linear_move_speeds, prove_cartesian, speed_ratio)
+                                             linear_move_speeds, read_back_cartesian,
+                                             speed_ratio)
 from ofpcomp.compensation._cell import Cell
 from ofpcomp.compensation._compensate import (Compensation, PathIK, PathIssue, compensate_compliant,
                                               compensate_joints, nominal_path)
@@ -500,9 +501,7 @@ def _read_back(job: CompensationJob, fmt: str, written: WrittenProgram,
     if len(back.joints_deg) != len(job.compensation.q):
         raise SafetyError(f"the written program holds {len(back.joints_deg)} points, expected "
                           f"{len(job.compensation.q)}", file=written.paths[0])
-    chain = Chain(job.robot, job.identified)
-    axes = job.axes_base()
-    proof = None
+    proof = ratio = None
     feed = feed if feed is not None else program_speeds(job.path, job.cell)
     # moves to or from a point with an allowed blocking issue (--allow-unsafe) are not judged
     # for speed: the compensation did not reach the path there, the issue says so already
@@ -511,33 +510,14 @@ def _read_back(job: CompensationJob, fmt: str, written: WrittenProgram,
         blocked[np.asarray(issue.indices, dtype=np.int64)] = True
     judged = ~(blocked | np.r_[False, blocked[:-1]])
     if back.cartesian.any():
-        J, J32, proof = prove_cartesian(job, back, feed, job.fk_real, judged)
+        # the proof and the roundings in one pass, chunk by chunk (a Cartesian program's float32
+        # joints are the controller's IK of its float32 poses, not the writer's)
+        proof, rounding, rounding32 = read_back_cartesian(job, back, feed, judged)
+        del back
     else:
-        J, J32 = back.joints_deg, written.joints_float32_deg
-
-    def to_model(J_deg):  # controller degrees -> model radians, chunk by chunk
-        return job.robot.from_controller(np.deg2rad(np.asarray(J_deg, np.float64)))
-
-    ratio = None
-    linear = np.asarray(back.motion, dtype=str) == "L"
-    if proof is None and fmt in LINEAR_JOINT_FORMATS and linear.any():
-        # L moves to joint positions: the controller's nominal TCP and the real one, by chunks
-        p_prog, p_real = np.empty((len(J), 3)), np.empty((len(J), 3))
-        nominal, flange_T_tcp = Chain(job.robot), job.cell.flange_T_tcp
-        for s in chunks(len(J)):
-            q = to_model(J[s])
-            p_prog[s] = (nominal.fk(q) @ flange_T_tcp)[:, :3, 3]
-            p_real[s] = job.fk_real(q)[:, :3, 3]
-        ratio = speed_ratio(job, back, p_prog, p_real, feed)
-        ratio[~(linear & judged)] = np.nan
-        check_speed(job, back, ratio, feed, linear & judged)
-        del p_prog, p_real
-    del back  # only the joints are needed now: the rest of a long program's read is let go
-
-    # rounding: where the written joints put the TCP against where the solved joints put it
-    # (the solved joints' poses computed once for both)
-    rounding, rounding32 = fk_deviations(chain, [J, J32], job.compensation.q, axes, to_model)
-    worst = max(rounding.norm.max(), rounding32.norm.max()) if len(J) else 0.0
+        rounding, rounding32, ratio = _joint_read_back(job, fmt, written, back, feed, judged)
+        del back  # the rest of a long program's read is let go
+    worst = max(rounding.norm.max(), rounding32.norm.max()) if len(rounding.norm) else 0.0
     if worst > ROUNDING_TOLERANCE_MM:
         raise SafetyError(f"rounding of the written {'poses' if proof else 'joints'} costs "
                           f"{worst:.4g} mm (> {ROUNDING_TOLERANCE_MM} mm); use more decimals",
@@ -551,6 +531,36 @@ def _read_back(job: CompensationJob, fmt: str, written: WrittenProgram,
     return CheckedProgram(written, rounding, rounding32, blocking,
                           () if brand_warning is None else (brand_warning,),
                           "cartesian" if proof is not None else "joint", proof, ratio)
+
+
+def _joint_read_back(job: CompensationJob, fmt: str, written: WrittenProgram, back,
+                     feed: np.ndarray, judged: np.ndarray):
+    """(rounding, rounding_float32, speed ratio or None) of a joint-position program read back
+    (:func:`_read_back`)."""
+    chain = Chain(job.robot, job.identified)
+    J, J32 = back.joints_deg, written.joints_float32_deg
+
+    def to_model(J_deg):  # controller degrees -> model radians, chunk by chunk
+        return job.robot.from_controller(np.deg2rad(np.asarray(J_deg, np.float64)))
+
+    ratio = None
+    linear = np.asarray(back.motion, dtype=str) == "L"
+    if fmt in LINEAR_JOINT_FORMATS and linear.any():
+        # L moves to joint positions: the controller's nominal TCP and the real one, by chunks
+        p_prog, p_real = np.empty((len(J), 3)), np.empty((len(J), 3))
+        nominal, flange_T_tcp = Chain(job.robot), job.cell.flange_T_tcp
+        for s in chunks(len(J)):
+            q = to_model(J[s])
+            p_prog[s] = (nominal.fk(q) @ flange_T_tcp)[:, :3, 3]
+            p_real[s] = job.fk_real(q)[:, :3, 3]
+        ratio = speed_ratio(job, back, p_prog, p_real, feed)
+        ratio[~(linear & judged)] = np.nan
+        check_speed(job, back, ratio, feed, linear & judged)
+        del p_prog, p_real
+    # rounding: where the written joints put the TCP against where the solved joints put it
+    # (the solved joints' poses computed once for both)
+    return (*fk_deviations(chain, [J, J32], job.compensation.q, job.axes_base(), to_model),
+            ratio)
 
 
 def readback_figures(checked: CheckedProgram) -> dict:

@@ -49,6 +49,8 @@ __getattr__, __dir__, __all__ = exports(__name__, {
     "ik": "_ik",
     "ConfigIK": "_ik_config",
     "ik_config": "_ik_config",
+    "ik_config_chunks": "_ik_config",
+    "ConfigIKChunks": "_ik_config",
     "CONFIG_STATUS": "_ik_config",
     "link_frames": "_kinematics",
     "load_robot": "_robot",

@@ -312,7 +312,8 @@ def ik_config(robot: RobotModel, base_T_flange: np.ndarray, branch, window_deg=N
         (n,) int 0..7 (:func:`ofpcomp.model.branch_index`), -1 = keep the point before's.
     window_deg
         (n, 6, 2) float ``[lo, hi)`` controller degrees per axis (module docstring); NaN bound =
-        not constrained. None: every axis free.
+        not constrained. None: every axis free. Any object indexed by row slices
+        (``window_deg[s]`` -> (m, 6, 2)) of length n does: it is read chunk by chunk.
     start_deg
         (6,) controller joints (deg) the robot stands at before the first point (the reference
         of free axes and the branch of leading -1); None: none.
@@ -321,46 +322,84 @@ def ik_config(robot: RobotModel, base_T_flange: np.ndarray, branch, window_deg=N
 
     Returns
     -------
-    ConfigIK
+    ConfigIK (:func:`ik_config_chunks` gives the same rows chunk by chunk)
     """
-    if callable(base_T_flange):
-        pose, n = base_T_flange, len(np.asarray(branch).reshape(-1))
-    else:
-        T = np.asarray(base_T_flange, float).reshape(-1, 4, 4)
-        pose, n = T.__getitem__, len(T)
-    b_in = np.asarray(branch, int).reshape(-1)
-    if b_in.shape != (n,) or np.any((b_in < -1) | (b_in > 7)):
-        raise ValueError(f"branch must be ({n},) ints -1..7, got {np.asarray(branch)!r}")
-    W = None if window_deg is None else np.asarray(window_deg, float).reshape(n, 6, 2)
-    start = None if start_deg is None else np.deg2rad(np.asarray(start_deg, float).reshape(6))
-    b = _resolve_branch(robot, b_in, start_deg)
-    keys = list(CONFIG_STATUS)
-    code = np.where(b < 0, keys.index("no-config"), 0).astype(np.int8)   # 0: "ok"
-    # the poses one chunk at a time, each point on its own, the turns followed across chunks;
-    # the numeric family seeds its branches across the whole batch, so it solves it at once
-    numeric = ik_family(robot) == "numeric"
-    flange_inv = np.linalg.inv(robot.flange)
-    if numeric:
-        q_all, found_all = _pick(robot, pose(slice(0, n)) @ flange_inv, b)
-    turns = _Turns(robot, start, margin)
-    Jdeg, q = np.empty((n, 6)), np.empty((n, 6))
-    for s in chunks(n):
-        q_sol, found = (q_all[s], found_all[s]) if numeric else _pick(
-            robot, pose(s) @ flange_inv, b[s])
-        c = code[s]
-        c[(c == 0) & ~found] = keys.index("unreachable")
-        sing = np.abs(np.sin(q_sol[:, 4] + robot.dh[0, 4])) < POLICY.wrist_singular_sin
-        c[(c == 0) & sing] = keys.index("singular")
-        Jsel, no_win = turns(robot.to_controller(q_sol), found, None if W is None else W[s])
-        del q_sol
-        c[(c == 0) & no_win] = keys.index("window")
-        qs = robot.from_controller(Jsel)
-        c[(c == 0) & ~robot.within_limits(np.nan_to_num(qs), margin)] = keys.index("limits")
-        qs[c != 0] = np.nan
-        Jd = np.rad2deg(Jsel, out=Jsel)
-        Jd[c != 0] = np.nan
-        q[s], Jdeg[s] = qs, Jd
-    return ConfigIK(Jdeg, q, np.where(b >= 0, b, -1), code)
+    parts = ik_config_chunks(robot, base_T_flange, branch, window_deg, start_deg=start_deg,
+                             margin=margin)
+    n, b = parts.n, parts.branch
+    Jdeg, q, code = np.empty((n, 6)), np.empty((n, 6)), np.empty(n, np.int8)
+    for s, part in parts:
+        Jdeg[s], q[s], code[s] = part.joints_deg, part.q, part.code
+    return ConfigIK(Jdeg, q, b, code)
+
+
+def ik_config_chunks(robot: RobotModel, base_T_flange, branch, window_deg=None, *,
+                     start_deg=None, margin: float = 0.0, most: int | None = None) -> ConfigIKChunks:
+    """:func:`ik_config` chunk by chunk (:class:`ConfigIKChunks`), in the chunks of
+    :func:`ofpcomp.base.chunks` of at most ``most`` points."""
+    return ConfigIKChunks(robot, base_T_flange, branch, window_deg, start_deg=start_deg,
+                          margin=margin, most=most)
+
+
+class ConfigIKChunks:
+    """:func:`ik_config` chunk by chunk: iterating gives ``(s, ConfigIK of the points s)`` for
+    the slices ``s`` of :func:`ofpcomp.base.chunks` in order (the turns carried from chunk to
+    chunk: the rows of the whole-path result, bit for bit), so a caller can use each chunk's
+    joints and let them go (the read-back proof of a long program). ``n`` the points,
+    ``branch`` (n,) the branches used (ConfigIK.branch). Parameters as :func:`ik_config`;
+    ``most`` that of :func:`ofpcomp.base.chunks` (the same rows for any chunk size)."""
+
+    def __init__(self, robot: RobotModel, base_T_flange, branch, window_deg=None, *,
+                 start_deg=None, margin: float = 0.0, most: int | None = None):
+        if callable(base_T_flange):
+            self.pose, n = base_T_flange, len(np.asarray(branch).reshape(-1))
+        else:
+            T = np.asarray(base_T_flange, float).reshape(-1, 4, 4)
+            self.pose, n = T.__getitem__, len(T)
+        b_in = np.asarray(branch, int).reshape(-1)
+        if b_in.shape != (n,) or np.any((b_in < -1) | (b_in > 7)):
+            raise ValueError(f"branch must be ({n},) ints -1..7, got {np.asarray(branch)!r}")
+        if window_deg is None or isinstance(window_deg, np.ndarray) or not hasattr(
+                window_deg, "__getitem__"):
+            window_deg = None if window_deg is None else np.asarray(
+                window_deg, float).reshape(n, 6, 2)
+        elif len(window_deg) != n:
+            raise ValueError(f"window_deg must hold {n} rows, got {len(window_deg)}")
+        self.robot, self.n, self.W, self.margin, self.most = robot, n, window_deg, margin, most
+        self.start = None if start_deg is None else np.deg2rad(
+            np.asarray(start_deg, float).reshape(6))
+        b = _resolve_branch(robot, b_in, start_deg)
+        self.b = b
+        self.branch = np.where(b >= 0, b, -1)
+
+    def __iter__(self):
+        robot, n, b, W, margin = self.robot, self.n, self.b, self.W, self.margin
+        keys = list(CONFIG_STATUS)
+        # the poses one chunk at a time, each point on its own, the turns followed across
+        # chunks; the numeric family seeds its branches across the whole batch, so it solves
+        # it at once
+        numeric = ik_family(robot) == "numeric"
+        flange_inv = np.linalg.inv(robot.flange)
+        if numeric:
+            q_all, found_all = _pick(robot, self.pose(slice(0, n)) @ flange_inv, b)
+        turns = _Turns(robot, self.start, margin)
+        for s in chunks(n, most=self.most):
+            q_sol, found = (q_all[s], found_all[s]) if numeric else _pick(
+                robot, self.pose(s) @ flange_inv, b[s])
+            c = np.where(b[s] < 0, keys.index("no-config"), 0).astype(np.int8)   # 0: "ok"
+            c[(c == 0) & ~found] = keys.index("unreachable")
+            sing = np.abs(np.sin(q_sol[:, 4] + robot.dh[0, 4])) < POLICY.wrist_singular_sin
+            c[(c == 0) & sing] = keys.index("singular")
+            Ws = None if W is None else np.asarray(W[s], float).reshape(-1, 6, 2)
+            Jsel, no_win = turns(robot.to_controller(q_sol), found, Ws)
+            del q_sol, Ws
+            c[(c == 0) & no_win] = keys.index("window")
+            qs = robot.from_controller(Jsel)
+            c[(c == 0) & ~robot.within_limits(np.nan_to_num(qs), margin)] = keys.index("limits")
+            qs[c != 0] = np.nan
+            Jd = np.rad2deg(Jsel, out=Jsel)
+            Jd[c != 0] = np.nan
+            yield s, ConfigIK(Jd, qs, self.branch[s], c)
 
 
 class _Turns:
