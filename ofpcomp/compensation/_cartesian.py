@@ -266,6 +266,29 @@ def flange_poses(user_T_tcp: np.ndarray, rows: np.ndarray, base_T_user: np.ndarr
     return chunk
 
 
+class _ChunkPoses:
+    """:func:`flange_poses` of every row (``poses(s)``) and of their float32 poses
+    (``poses.float32(s)``) with the chunk's TCP poses read taken once for both (a reader's
+    row-indexable poses are made from the numbers read on each access)."""
+
+    def __init__(self, user_T_tcp, base_T_user: np.ndarray, flange_T_tcp: np.ndarray):
+        self.user_T_tcp, self.base_T_user = user_T_tcp, base_T_user
+        self.tcp_T_flange = invert(flange_T_tcp)[None]
+        self.rows, self.user = None, None
+
+    def _user(self, s: slice) -> np.ndarray:
+        if self.rows != (s.start, s.stop):
+            self.rows, self.user = (s.start, s.stop), None
+            self.user = self.user_T_tcp[s]
+        return self.user
+
+    def __call__(self, s: slice) -> np.ndarray:
+        return self.base_T_user[None] @ self._user(s) @ self.tcp_T_flange
+
+    def float32(self, s: slice) -> np.ndarray:
+        return self.base_T_user[None] @ float32_poses(self._user(s)) @ self.tcp_T_flange
+
+
 def float32_poses(T: np.ndarray) -> np.ndarray:
     """(n, 4, 4) poses as a 32-bit-float controller holds them: positions and rotation entries
     rounded to float32, the rotation made orthonormal again (an estimate for WPR, A B C and
@@ -473,11 +496,10 @@ class _ProofRun:
         robot, read = self.job.robot, self.read
         cart = np.asarray(read.cartesian, bool)
         if cart.all():
-            parts = ik_config_chunks(robot, flange_poses(
-                read.user_T_tcp, None, self.base_T_user, self.flange_T_tcp),
-                np.asarray(read.branch), read.joint_window_deg, most=PROOF_POINTS)
-            step = _Float32Step(robot, flange_poses(read.user_T_tcp, None, self.base_T_user,
-                                                    self.flange_T_tcp, float32_poses))
+            poses = _ChunkPoses(read.user_T_tcp, self.base_T_user, self.flange_T_tcp)
+            parts = ik_config_chunks(robot, poses, np.asarray(read.branch),
+                                     read.joint_window_deg, most=PROOF_POINTS)
+            step = _Float32Step(robot, poses.float32)
             for s, part in parts:
                 yield s, part.code, part.joints_deg, lambda s=s, q=part.q: step(s, q)
             return

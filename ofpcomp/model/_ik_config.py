@@ -445,8 +445,11 @@ class _Turns:
         self.k = k[-1]
         # free axes: the continuous value itself (inside the limits or refused); windowed axes:
         # the candidate in the window nearest to it, inside the limits or refused
-        cost = np.abs(c.cand - ref[..., None]) + np.where(c.in_lim, 0.0, 1e6)
-        best = np.argmin(np.where(c.in_win, cost, np.inf), axis=2)
+        cost = np.subtract(c.cand, ref[..., None])   # in place: the values of
+        np.abs(cost, out=cost)                        # |cand - ref| + where(in_lim, 0, 1e6)
+        cost[~c.in_lim] += 1e6                        # (x + 0.0 is x) and where(in_win,
+        cost[~c.in_win] = np.inf                      # cost, inf), fewer temporaries
+        best = np.argmin(cost, axis=2)
         Jsel = np.where(turn, np.take_along_axis(c.cand, best[..., None], 2)[..., 0], J)
         return Jsel, (c.fixed & ~c.in_win.any(axis=2)).any(axis=1)
 
