@@ -194,6 +194,25 @@ def test_unload_inverts_the_deflection(robot, mass, rng):
     assert it < 10
 
 
+def test_unload_is_the_converged_fixed_point(robot, mass, rng):
+    """unload's commands against the plain fixed point ``q <- q_l - dq(q)`` run far past
+    convergence (an independent loop): the same to 1e-14 rad; its loaded joints are the bytes of
+    ``loaded`` of the commands (the re-measuring takes them), and a point without joints (NaN)
+    stays NaN without holding the others' passes."""
+    jc = JointCompliance.from_stiffness(STIFF, mass)
+    q_l = robot.random_joints(300, rng)
+    q_l[7] = np.nan
+    q, it, loaded = unload(robot, jc, q_l, loaded=True)
+    ref = q_l.copy()
+    for _ in range(30):
+        ref = q_l - jc.deflection(robot, ref)
+    ok = np.arange(len(q_l)) != 7
+    assert np.abs(q[ok] - ref[ok]).max() <= 1e-14 and np.abs(q[ok] - q_l[ok]).max() > 1e-5
+    assert np.array_equal(loaded, jc.loaded(robot, q), equal_nan=True)
+    assert np.abs(loaded[ok] - q_l[ok]).max() <= 1e-14 and np.isnan(q[7]).all()
+    assert it <= 4 and np.array_equal(unload(robot, jc, q_l)[0], q, equal_nan=True)
+
+
 def _strip(n=300):
     s = np.linspace(0.0, 1.0, n)
     P = np.column_stack([-25 + 4 * np.sin(5 * s), 2 * np.cos(3 * s), 10 + 160 * s])

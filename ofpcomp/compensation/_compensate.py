@@ -38,7 +38,7 @@ from ofpcomp.model import (BRANCH_LABELS, ROT_SCALE_MM, ik_family, refine, singu
 from ofpcomp.model import Chain
 from ofpcomp.model import Geometry
 from ofpcomp.model import RobotModel
-from ofpcomp.model import JointCompliance, compliant_fk, unload
+from ofpcomp.model import JointCompliance, unload
 from ofpcomp.paths import RAPID, ToolPath
 from ofpcomp.base import DEG, POLICY, chunks, rotation_angle
 from ofpcomp.model import pose_error_rows, poses_from_rows
@@ -925,7 +925,8 @@ def compensate_compliant(robot: RobotModel, base_T_tcp: np.ndarray, q_nominal: n
 
     :func:`compensate_joints` on the geometric model gives the loaded joints ``q_l``
     (``FK(q_l) = target``); :func:`ofpcomp.model.unload` turns them into the commands ``q`` with
-    ``q + dq(q) = q_l``; the residuals are re-measured through ``FK(q + dq(q))``.
+    ``q + dq(q) = q_l``; the residuals are re-measured through ``FK(q + dq(q))`` (the loaded
+    joints of the fixed point's verifying pass: no torque pass of its own).
 
     Parameters
     ----------
@@ -944,17 +945,19 @@ def compensate_compliant(robot: RobotModel, base_T_tcp: np.ndarray, q_nominal: n
     :class:`Compensation` of the commanded joints
     """
     comp = compensate_joints(robot, base_T_tcp, q_nominal, identified, **kwargs)
-    q, it = unload(robot, compliance, comp.q)
+    # the commands and the joints they load to, from the fixed point's verifying pass
+    q, it, loaded = unload(robot, compliance, comp.q, loaded=True)
+    chain = Chain(robot, identified)  # FK(loaded): the bytes of compliant_fk of q
     return remeasured(replace(comp, q=q, iterations=comp.iterations + it), base_T_tcp,
-                      lambda qc: compliant_fk(robot, identified, compliance, qc),
-                      "the compliant model", kwargs, axes=axes)
+                      lambda sl: chain.fk(loaded[sl]), "the compliant model", kwargs,
+                      axes=axes)
 
 
 def remeasured(comp: Compensation, base_T_tcp: np.ndarray, T, model: str,
                kwargs: dict, axes: np.ndarray | None = None) -> Compensation:
     """``comp`` with its residuals re-measured: ``T`` (n, 4, 4) the poses its joints reach through
-    ``model`` (words for the issue) - or ``T(q)`` giving them for a chunk of its joints (no
-    whole-path poses) - against the targets; tolerances ``tol_mm``/``tol_deg`` of ``kwargs`` or
+    ``model`` (words for the issue) - or ``T(sl)`` giving them for the slice ``sl`` of its
+    joints (no whole-path poses) - against the targets; tolerances ``tol_mm``/``tol_deg`` of ``kwargs`` or
     the solver's. With ``axes`` (n, 3) the deviation of those poses from the targets
     (:func:`~ofpcomp.compensation._deviation.deviation`) becomes ``deviations = (None, it)``;
     otherwise ``deviations`` is None."""
@@ -962,7 +965,7 @@ def remeasured(comp: Compensation, base_T_tcp: np.ndarray, T, model: str,
     pe, re = np.empty(n), np.empty(n)
     after = None if axes is None else Deviation.empty(n)
     for sl in chunks(n):  # each point as in one whole-path pass
-        Tc = T(comp.q[sl]) if callable(T) else T[sl]
+        Tc = T(sl) if callable(T) else T[sl]
         pe[sl] = np.linalg.norm(Tc[:, :3, 3] - base_T_tcp[sl, :3, 3], axis=1)
         re[sl] = rotation_angle(Tc[:, :3, :3], base_T_tcp[sl, :3, :3])
         if after is not None:

@@ -159,6 +159,13 @@ def gravity_torque(robot: RobotModel, mass: MassModel, q: np.ndarray) -> np.ndar
     centres of mass, the cumulative moments, np.cross) makes, in its order, so the values are
     the same to the bit (but for the sign of an exact zero).
     """
+    return _torque_rows(robot, mass, q, 0, 6).T
+
+
+def _torque_rows(robot: RobotModel, mass: MassModel, q: np.ndarray, lo: int,
+                 hi: int) -> np.ndarray:
+    """(hi - lo, n) the torques of joints lo + 1 .. hi (:func:`gravity_torque`'s columns lo..hi-1,
+    the same bytes), component-major; the joints beyond ``hi`` only for their moments."""
     q = np.atleast_2d(np.asarray(q, float))
     if q.ndim != 2 or q.shape[1] != 6:
         raise ValueError(f"joints must have shape (n, 6), got {q.shape}")
@@ -175,8 +182,8 @@ def gravity_torque(robot: RobotModel, mass: MassModel, q: np.ndarray) -> np.ndar
         t += F[6, a, 2] * v[2]
         t += F[6, a, 3]
         pay[a] = mass.payload_kg * t
-    run, lever, tau = np.empty((2, n)), np.empty((2, n)), np.empty((6, n))
-    for j in range(5, -1, -1):  # link j + 1 (DH frame j + 1); joint j + 1 turns about z of frame j
+    run, lever, tau = np.empty((2, n)), np.empty((2, n)), np.empty((hi - lo, n))
+    for j in range(5, lo - 1, -1):  # link j + 1 (DH frame j + 1); joint j + 1 turns about z_j
         Fj = F[j + 1]
         for a in range(2):
             s = Fj[a, 0] * c[j, 0]  # the centre of mass of link j + 1, R c + p
@@ -188,12 +195,14 @@ def gravity_torque(robot: RobotModel, mass: MassModel, q: np.ndarray) -> np.ndar
                 run[a] = s
             else:
                 run[a] += s  # the links beyond joint j + 1
-            np.add(run[a], pay[a], out=lever[a])
-            lever[a] -= M[j] * F[j, a, 3]  # about the joint's origin
-        t = F[j, 0, 2] * (lever[1] * -G)  # z . (lever x (0, 0, -G))
-        t += F[j, 1, 2] * -(lever[0] * -G)
-        tau[j] = t * M_PER_MM
-    return tau.T
+            if j < hi:
+                np.add(run[a], pay[a], out=lever[a])
+                lever[a] -= M[j] * F[j, a, 3]  # about the joint's origin
+        if j < hi:
+            t = F[j, 0, 2] * (lever[1] * -G)  # z . (lever x (0, 0, -G))
+            t += F[j, 1, 2] * -(lever[0] * -G)
+            tau[j - lo] = t * M_PER_MM
+    return tau
 
 
 # ---- the compliance ------------------------------------------------------------------------------
@@ -242,7 +251,7 @@ class JointCompliance:
         q = np.asarray(q, float)
         out = np.zeros(q.shape[:-1] + (6,))
         for sl in chunks(len(q), share=6):  # about 1.5 kB of link frames per point
-            out[sl, 1:5] = gravity_torque(robot, self.mass, q[sl])[:, 1:5] * self.compliance
+            out[sl, 1:5] = _torque_rows(robot, self.mass, q[sl], 1, 5).T * self.compliance
         return out
 
     def loaded(self, robot: RobotModel, q: np.ndarray) -> np.ndarray:
@@ -294,30 +303,43 @@ class JointCompliance:
 MAX_FIXED_POINT, FIXED_POINT_TOL = POLICY.deflection_max_iter, POLICY.deflection_tol_rad
 
 
-def unload(robot: RobotModel, compliance: JointCompliance, q_loaded: np.ndarray):
+def unload(robot: RobotModel, compliance: JointCompliance, q_loaded: np.ndarray, *,
+           loaded: bool = False):
     """Commanded joints ``q`` with ``q + dq(q) = q_loaded``, by fixed point ``q <- q_l - dq(q)``.
 
-    The map contracts by ``|c d tau/dq|`` (about 1e-3): two or three iterations reach 1e-14 rad.
+    The map contracts by ``|c d tau/dq|`` (about 1e-4): three updates reach 1e-15 rad. Each
+    pass evaluates the deflection at the current ``q`` once and gives both its loaded joints
+    ``q + dq(q)`` and the next update; ``q`` is returned when its loaded joints are within
+    :data:`FIXED_POINT_TOL` of ``q_loaded`` everywhere (the largest ``|q + dq(q) - q_l|``
+    over the path: a whole-path test, so every point gets the same updates however the path
+    is cut).
 
     Returns
     -------
-    q : (n, 6) float, iterations : int
+    q : (n, 6) float, iterations : int (updates of q), and with ``loaded`` the (n, 6) joints
+    ``q + dq(q)`` the arm takes at q - the bytes of :meth:`JointCompliance.loaded` of q, from
+    the pass that verified q (a re-measuring needs no pass of its own)
     """
     q_l = np.atleast_2d(np.asarray(q_loaded, float))
-    parts = chunks(len(q_l), share=6)  # whole-path arrays: q_l, q and the next q, no more
+    parts = chunks(len(q_l), share=6)  # whole-path arrays: q_l, q, the next q (and q + dq(q))
     q = np.empty_like(q_l)
     for sl in parts:
         q[sl] = q_l[sl] - compliance.deflection(robot, q_l[sl])
     q_new = np.empty_like(q_l)
+    q_dq = np.empty_like(q_l) if loaded else None
     for it in range(1, MAX_FIXED_POINT + 1):
-        step = np.float64(0.0)
+        err = np.float64(0.0)
         for sl in parts:
-            q_new[sl] = q_l[sl] - compliance.deflection(robot, q[sl])
-            step = np.maximum(step, np.max(np.abs(q_new[sl] - q[sl])))  # NaN stays NaN
+            d = compliance.deflection(robot, q[sl])
+            reach = q[sl] + d  # the loaded joints of q
+            # a point without joints (NaN) stays NaN and does not hold the others' passes
+            err = np.fmax(err, np.fmax.reduce(np.abs(reach - q_l[sl]), axis=None, initial=0.0))
+            if q_dq is not None:
+                q_dq[sl] = reach
+            q_new[sl] = q_l[sl] - d
+        if err <= FIXED_POINT_TOL or it == MAX_FIXED_POINT:
+            return (q, it, q_dq) if loaded else (q, it)
         q, q_new = q_new, q
-        if step <= FIXED_POINT_TOL:
-            return q, it
-    return q, MAX_FIXED_POINT
 
 
 def parse_stiffness(text: str) -> np.ndarray:
