@@ -44,8 +44,9 @@ from ofpcomp.post._program import ProgramSpec, RowArray, WrittenProgram
 from ofpcomp.post._cartesian import (abb_cfx, abb_quadrant_windows, abb_quadrants,
     branch_of_abb_cfx, check_branch_flip, pose_from_parts, quaternion_to_rotation,
     rotation_to_quaternion)
-from ofpcomp.post._common import (chunk_bounds, finish_program, fit_name, fixed_strings,
-    fixed_values, part_names, per_point, program_file, render_records, sanitize_comment,
+from ofpcomp.post._common import (Fixed, chunk_bounds, finish_program, fit_name, fixed_strings,
+    fixed_values, part_names, per_point, program_file, render_columns, render_records,
+    sanitize_comment,
     sanitize_name, split_text, writer_settings)
 from ofpcomp.post._abb_rapid_reader import ROUTINE_SUFFIX, SPEEDS, read
 
@@ -140,9 +141,8 @@ def write(joints_deg: np.ndarray, spec: ProgramSpec, path: str | os.PathLike) ->
 
     def module(mod: str, s: int, e: int) -> str:
         idx = np.arange(1, e - s + 1)
-        values = fixed_strings(q[s:e], decimals)  # flat, row-major: 6 per point of this module
-        decls = render_records(decl_tpl, [idx] + [values[j::6] for j in range(6)])
-        moves = render_records("        MoveAbsJ jt%d, %s, %s" + tail.replace("%", "%%"),
+        decls = render_columns(decl_tpl, [idx, Fixed(q[s:e], decimals)])
+        moves = render_columns("        MoveAbsJ jt%d, %s, %s" + tail.replace("%", "%%"),
                                [idx, speeds[s:e], zones[s:e]])
         proc = f"    PROC {mod}{ROUTINE_SUFFIX}()\n{moves}    ENDPROC\n"
         return _module(mod, comments, decls + proc)
@@ -309,11 +309,11 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, max_lines: int) -> 
         speed_decls = render_records(
             "    LOCAL CONST speeddata vofp%d:=[%s," + SPEED_REST + "];\n",
             [np.arange(1, len(order) + 1), distinct[order].astype(object)])
-        targets = render_records(      # the pose and confdata texts of this module only
-            "    LOCAL CONST robtarget p%d:=[%s,[%d,%d,%d,%d]," + EXTAX + "];\n",
-            [idx, _parts_text(parts[s:e], outer=False), cf[s:e, 0], cf[s:e, 1],
-             cf[s:e, 2], cfx[s:e]])
-        moves = render_records("        %s p%d, vofp%d, %s" + tail,
+        targets = render_columns(      # the pose and confdata texts of this module only
+            "    LOCAL CONST robtarget p%d:=[[%s,%s,%s],[%s,%s,%s,%s],[%d,%d,%d,%d]," + EXTAX
+            + "];\n", [idx, Fixed(parts[s:e, :3], MM_DECIMALS),
+                        Fixed(parts[s:e, 3:], QUAT_DECIMALS), cf[s:e], cfx[s:e]])
+        moves = render_columns("        %s p%d, vofp%d, %s" + tail,
                                [kind[s:e], idx, number[inverse.ravel()], zones[s:e]])
         calls = f"    PROC main()\n        {mod}{ROUTINE_SUFFIX};\n    ENDPROC\n" if main else ""
         proc = (f"    PROC {mod}{ROUTINE_SUFFIX}()\n        ConfJ\\On;\n        ConfL\\On;\n"

@@ -47,6 +47,7 @@ import os
 import re
 import unicodedata
 from collections.abc import Sequence
+from typing import NamedTuple
 from pathlib import Path
 
 import numpy as np
@@ -451,15 +452,42 @@ def fixed_strings(values: np.ndarray, decimals: int, drop_leading_zero: bool = F
     list of str
         ``values.size`` strings.
     """
-    if not 0 <= int(decimals) <= 9:
-        raise InputError(f"decimals must be between 0 and 9, got {decimals}")
-    d = int(decimals)
-    q = round_fixed(values, d).ravel()
+    q = round_fixed(values, _checked_decimals(decimals)).ravel()
     if q.size == 0:
         return []
+    out = _fixed_matrix(q, int(decimals), drop_leading_zero, width, True, True)
+    if out is None:
+        return _fixed_strings_slow(q, int(decimals), drop_leading_zero, width)
+    text = out.tobytes().replace(b"\0", b"").decode("ascii")
+    return text.split("\n")[:-1]
+
+
+def _checked_decimals(decimals: int) -> int:
+    if not 0 <= int(decimals) <= 9:
+        raise InputError(f"decimals must be between 0 and 9, got {decimals}")
+    return int(decimals)
+
+
+def fixed_matrix(values: np.ndarray, decimals: int, point: bool = True) -> np.ndarray | None:
+    """The :func:`fixed_strings` text of ``values`` as a byte matrix: (n, w) uint8, one row per
+    value (C order), right-aligned, NUL (nothing) where a shorter value has no character;
+    ``point=False`` (``decimals`` 0): whole numbers without the point, as ``%d`` writes them.
+    None where a value is beyond the integer range of :func:`fixed_strings` (the caller
+    formats those with ``%``). :func:`render_lines` puts such columns into lines."""
+    d = _checked_decimals(decimals)
+    if not point and d:
+        raise ValueError("point=False is for whole numbers (decimals 0)")
+    q = round_fixed(values, d).ravel()
+    return _fixed_matrix(q, d, False, 0, point, False)
+
+
+def _fixed_matrix(q: np.ndarray, d: int, drop_leading_zero: bool, width: int, point: bool,
+                  newline: bool) -> np.ndarray | None:
+    """The byte matrix of rounded values ``q`` (n,) (see :func:`fixed_strings`), with a last
+    ``\n`` column when ``newline``; None beyond the integer range."""
     scale = 10.0 ** d
-    if not (np.isfinite(q).all() and np.abs(q).max() * scale < _INT_LIMIT):
-        return _fixed_strings_slow(q, d, drop_leading_zero, width)
+    if q.size and not (np.isfinite(q).all() and np.abs(q).max() * scale < _INT_LIMIT):
+        return None
     k = np.rint(q * scale).astype(np.int64)
     neg = k < 0
     rest = np.abs(k)
@@ -472,26 +500,55 @@ def fixed_strings(values: np.ndarray, decimals: int, drop_leading_zero: bool = F
         p *= 10
     if drop_leading_zero:
         nd[(ip == 0) & (rest != 0)] = 0
-    wide = int(nd.max())
+    wide = int(nd.max()) if len(k) else 1
     width = int(width)
-    cols = max(width, wide + 2 + d)                      # sign, digits, ".", decimals
-    # right-aligned byte matrix, one row per value plus a "\n" column; NUL where nothing is
-    # written (removed below), spaces in the padding that ``width`` asks for
-    out = np.zeros((len(k), cols + 1), dtype=np.uint8)
+    dot = int(point)
+    cols = max(width, wide + 1 + dot + d)                # sign, digits, ".", decimals
+    # right-aligned byte matrix, one row per value (plus a "\n" column); NUL where nothing
+    # is written, spaces in the padding that ``width`` asks for
+    out = np.zeros((len(k), cols + int(newline)), dtype=np.uint8)
     out[:, cols - width:cols] = ord(" ")
-    out[:, cols] = ord("\n")
-    point = cols - d - 1
-    for c in range(cols - 1, point, -1):                 # fraction digits, right to left
+    if newline:
+        out[:, cols] = ord("\n")
+    at = cols - d - dot                                  # the point (or past the last digit)
+    for c in range(cols - 1, at + dot - 1, -1):          # fraction digits, right to left
         out[:, c] = _DIGITS[rest % 10]
         rest //= 10
-    out[:, point] = ord(".")
+    if point:
+        out[:, at] = ord(".")
     for j in range(1, wide + 2):                         # integer digits and the sign
-        col = out[:, point - j]
+        col = out[:, at - j]
         digit = _DIGITS[rest % 10]
         rest //= 10
         col[:] = np.where(nd >= j, digit, np.where(neg & (nd == j - 1), ord("-"), col))
-    text = out.tobytes().replace(b"\0", b"").decode("ascii")
-    return text.split("\n")[:-1]
+    return out
+
+
+def string_matrix(strings) -> np.ndarray:
+    """(n, w) uint8 of n ASCII strings, left-aligned, NUL-padded (a column of
+    :func:`render_lines`)."""
+    b = np.asarray(strings).astype("S")
+    if b.dtype.itemsize == 0 or not len(b):
+        return np.zeros((len(b), 0), np.uint8)
+    return b.view(np.uint8).reshape(len(b), b.dtype.itemsize)
+
+
+def render_lines(pieces: Sequence, n: int) -> str:
+    """n records side by side: each piece a literal (str, the same in every record) or an
+    (n, w) uint8 byte matrix (:func:`fixed_matrix`, :func:`string_matrix`; NUL = nothing),
+    laid next to each other and the NULs removed -- the text ``render_records`` makes of the
+    same strings, without a str per value.
+    """
+    if n == 0:
+        return ""
+    mats = [np.frombuffer(p.encode("ascii"), np.uint8)[None, :] if isinstance(p, str) else p
+            for p in pieces]
+    out = np.empty((n, sum(m.shape[1] for m in mats)), np.uint8)
+    at = 0
+    for m in mats:
+        out[:, at:at + m.shape[1]] = m
+        at += m.shape[1]
+    return out.tobytes().replace(b"\0", b"").decode("ascii")
 
 
 def _fixed_strings_slow(q: np.ndarray, d: int, drop_leading_zero: bool, width: int) -> list[str]:
@@ -583,6 +640,66 @@ def render_records(template: str, columns: Sequence[np.ndarray | Sequence]) -> s
     if n == 0:
         return ""
     return (template * n) % tuple(interleave(columns))
+
+
+class Fixed(NamedTuple):
+    """Columns of :func:`render_columns` written as :func:`fixed_strings` writes ``values``
+    (k,) -- or (k, c): c columns, one per ``%s`` -- with ``decimals``."""
+
+    values: np.ndarray
+    decimals: int
+
+
+_CONVERSION = re.compile(r"(%%|%s|%d)")
+
+
+def render_columns(template: str, columns: Sequence) -> str:
+    """:func:`render_records` of ``template`` (``%s``, ``%d`` and ``%%`` only) and its columns,
+    made as byte matrices side by side (:func:`render_lines`: no str per value): a
+    :class:`Fixed` column is the text :func:`fixed_strings` gives, a ``%d`` column of whole
+    numbers ((k,) or (k, c) for c ``%d``) is written as ``%d`` writes them, a ``%s`` column of
+    str as they are. The same text as ``render_records`` of the template and the columns'
+    strings."""
+    first = columns[0]
+    n = len(first.values if isinstance(first, Fixed) else first)
+    pieces: list = []
+    cols = iter(columns)
+    ready: list = []
+    for part in _CONVERSION.split(template):
+        if part == "%%":
+            pieces.append("%")
+        elif part in ("%s", "%d"):
+            if not ready:
+                col = next(cols, None)
+                if col is None:
+                    raise ValueError("render_columns: fewer columns than the template takes")
+                ready = _column_matrices(col, part)
+            pieces.append(ready.pop(0))
+        elif part:
+            pieces.append(part)
+    if ready or next(cols, None) is not None:
+        raise ValueError("render_columns: more columns than the template takes")
+    return render_lines(pieces, n)
+
+
+def _column_matrices(col, conversion: str) -> list[np.ndarray]:
+    """The byte matrices of one :func:`render_columns` column (several for a (k, c) one)."""
+    if isinstance(col, Fixed):
+        v = np.asarray(col.values, dtype=np.float64)
+        c = 1 if v.ndim == 1 else v.shape[1]
+        m = fixed_matrix(v, col.decimals)
+        if m is None:
+            m = string_matrix(fixed_strings(v, col.decimals))
+        return list(m.reshape(len(v), c, -1).transpose(1, 0, 2)) if c > 1 else [m]
+    a = np.asarray(col)
+    if conversion == "%d" and a.dtype.kind in "iu":
+        c = 1 if a.ndim == 1 else a.shape[1]
+        m = fixed_matrix(a, 0, point=False)
+        if m is not None:
+            return list(m.reshape(len(a), c, -1).transpose(1, 0, 2)) if c > 1 else [m]
+    if a.dtype.kind not in "OUS" or conversion == "%d":
+        a = np.array([conversion % v for v in a.tolist()], dtype=object)
+    return [string_matrix(a)]
 
 
 def chunk_bounds(n: int, per_part: int, pass_starts=None, cost=None) -> list[tuple[int, int]]:

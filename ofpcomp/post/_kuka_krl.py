@@ -54,9 +54,9 @@ from ofpcomp.post._program import (PointRecorder, ProgramSpec, ReadProgram, RowA
 from ofpcomp.post._cartesian import (MAX_DEG, MAX_MM, abc_to_pose, branch_of_kuka_status,
     check_branch_flip, kuka_status, kuka_turn, kuka_turn_windows, pose_to_abc)
 from ofpcomp.post._common import (NAME_MAX_LEN, NUMBER, LineRecords, chunk_bounds, code_part,
-    choose, find_sibling, finish_program, fixed_strings, fixed_values, float_column, part_names,
-    per_point, program_file, read_text, render_records, sanitize_comment, split_text,
-    writer_settings)
+    Fixed, choose, find_sibling, finish_program, fixed_strings, fixed_values, float_column,
+    part_names, per_point, program_file, read_text, render_columns, sanitize_comment,
+    split_text, writer_settings)
 
 KEY = "kuka-krl"
 SUFFIXES = (".src", ".SRC")
@@ -81,9 +81,11 @@ def _frame(var: str, table: str, number: int) -> str:
     return f"{var} = {table}[{number}]" if number > 0 else f"{var} = $NULLFRAME"
 
 
-def _src(name: str, comments: list[str], body: list[str]) -> str:
+def _src(name: str, comments: list[str], body: list[str], moves: str = "") -> str:
+    """A .src text: header, ``body`` lines, then ``moves`` (whole lines, each ending in
+    ``\n``) and END."""
     head = ["&ACCESS RVP", "&REL 1", f"DEF {name}( )"] + [f"; {c}" for c in comments]
-    return "\n".join(head + body + ["END"]) + "\n"
+    return "\n".join(head + body) + "\n" + moves + "END\n"
 
 
 def _dat(name: str, decls: str) -> str:
@@ -188,16 +190,17 @@ def write(joints_deg: np.ndarray, spec: ProgramSpec, path: str | os.PathLike) ->
 
     def module(mod: str, s: int, e: int) -> tuple[str, str]:
         idx = np.arange(1, e - s + 1)
-        moves = render_records("PTP XP%d%s\n", [idx, ends[s:e]]).splitlines()
+        moves = render_columns("PTP XP%d%s\n", [idx, ends[s:e]])
         body = settings(s == 0)
-        if s == 0:
-            body += [f"BAS(#VEL_PTP,{spec.approach_speed_pct})", moves[0],
-                     f"BAS(#VEL_PTP,{spec.joint_speed_pct})"] + moves[1:]
+        joint_speed = f"BAS(#VEL_PTP,{spec.joint_speed_pct})\n"
+        if s == 0:   # the approach move at its own speed
+            body.append(f"BAS(#VEL_PTP,{spec.approach_speed_pct})")
+            first = moves.index("\n") + 1
+            moves = moves[:first] + joint_speed + moves[first:]
         else:
-            body += [f"BAS(#VEL_PTP,{spec.joint_speed_pct})"] + moves
-        values = fixed_strings(q[s:e], decimals)  # flat, row-major: 6 per point of this module
-        decls = render_records(decl_tpl, [idx] + [values[j::6] for j in range(6)])
-        return _src(mod, comments, body), _dat(mod, decls)
+            moves = joint_speed + moves
+        decls = render_columns(decl_tpl, [idx, Fixed(q[s:e], decimals)])
+        return _src(mod, comments, body, moves), _dat(mod, decls)
 
     texts, programs = _files(module, name, (folder, stem, suffix, dat_suffix), comments, bounds,
                              warnings)
@@ -299,13 +302,11 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, decimals: int,
         bas = np.where(_first_of_runs(pct[s:e], ~lin), "BAS(#VEL_PTP," + pct_s[s:e] + ")\n", "")
         kind = np.where(lin, "LIN", "PTP").astype(object)
         end = np.where(fine[s:e], "", " C_DIS").astype(object)
-        moves = render_records("%s%s%s XP%d%s\n", [vel, bas, kind, idx, end])
-        body = settings(s == 0) + moves.splitlines()
-        mm = fixed_strings(abc[s:e, :3], MM_DECIMALS)   # this module's texts only: flat, 3
-        deg = fixed_strings(abc[s:e, 3:], decimals)     # per point
-        decls = render_records(decl_tpl, [idx] + [mm[j::3] for j in range(3)]
-                               + [deg[j::3] for j in range(3)] + [status[s:e], turn[s:e]])
-        return _src(mod, comments, body), _dat(mod, decls)
+        moves = render_columns("%s%s%s XP%d%s\n", [vel, bas, kind, idx, end])
+        decls = render_columns(decl_tpl, [idx, Fixed(abc[s:e, :3], MM_DECIMALS),   # this
+                                          Fixed(abc[s:e, 3:], decimals), status[s:e],  # module's
+                                          turn[s:e]])                                  # only
+        return _src(mod, comments, settings(s == 0), moves), _dat(mod, decls)
 
     texts, programs = _files(module, name, (folder, stem, suffix, dat_suffix), comments, bounds,
                              warnings)
