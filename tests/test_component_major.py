@@ -7,7 +7,8 @@ from conftest import random_geometry
 from scipy.spatial.transform import Rotation
 
 import ofpcomp.base._chunks as chunking
-from ofpcomp.base import rotation_error_rows, rotation_vector, rotation_vector_error
+from ofpcomp.base import (rotation_angle, rotation_angle_rows, rotation_error_rows, rotation_vector,
+                          rotation_vector_error)
 from ofpcomp.compensation import compensate_joints, load_cell, make_targets, path_ik
 from ofpcomp.demo import edge_strip
 from ofpcomp.model import ROT_SCALE_MM, Chain, Geometry, pose_error, pose_error_rows, refine
@@ -24,6 +25,23 @@ def per_pose_rotation_error(Rt, Ra):
     if np.any(far):
         out[far] = rotation_vector(np.einsum("...ij,...kj->...ik", Rt[far], Ra[far]))
     return out
+
+
+def per_pose_angle(R_a, R_b):
+    """The (n, 3, 3) formula: the product by einsum, its skew part and trace."""
+    R = np.einsum("...ji,...jk->...ik", R_a, R_b)
+    tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
+    sk = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0],
+                   R[..., 1, 0] - R[..., 0, 1]], axis=-1)
+    return np.arctan2(0.5 * np.linalg.norm(sk, axis=-1), 0.5 * (tr - 1.0))
+
+
+def per_pose_deviation(T_target, T_reached, axes):
+    d = T_reached[:, :3, 3] - T_target[:, :3, 3]
+    normal = np.einsum("ij,ij->i", d, axes)
+    return (d, np.linalg.norm(d, axis=1), normal,
+            np.linalg.norm(d - normal[:, None] * axes, axis=1),
+            np.rad2deg(per_pose_angle(T_target[:, :3, :3], T_reached[:, :3, :3])))
 
 
 def per_pose_error(Tt, Ta):
@@ -62,6 +80,20 @@ def test_rotation_error_rows_is_the_per_pose_formula_to_the_bit(rotations):
     assert np.array_equal(rotation_vector_error(Rt[3], near), per_pose_rotation_error(Rt[3], near))
     assert np.array_equal(rotation_vector_error(Rt.reshape(60, 60, 3, 3), Ra.reshape(60, 60, 3, 3)),
                           ref.reshape(60, 60, 3))
+
+
+def test_rotation_angle_rows_is_the_einsum_formula_to_the_bit(rotations):
+    Rt, Ra, v, angle = rotations
+    ref = per_pose_angle(Ra, Rt)
+    rows = rotation_angle_rows(np.ascontiguousarray(Ra.transpose(1, 2, 0)),
+                               np.ascontiguousarray(Rt.transpose(1, 2, 0)))
+    assert rows.tobytes() == ref.tobytes() and rotation_angle(Ra, Rt).tobytes() == ref.tobytes()
+    T = np.zeros((len(Ra), 4, 4))
+    T[:, :3, :3] = Ra  # a strided view, as callers pass T[:, :3, :3]
+    assert rotation_angle(T[:, :3, :3], Rt).tobytes() == ref.tobytes()
+    assert rotation_angle(Ra[5], Rt[:50]).tobytes() == per_pose_angle(Ra[5], Rt[:50]).tobytes()
+    assert rotation_angle(Ra[5], Rt[5]) == per_pose_angle(Ra[5], Rt[5])
+    assert np.abs(rows - np.linalg.norm(v, axis=1)).max() < 1e-13  # scipy's angle
 
 
 def test_rotation_vector_error_is_scipys_rotvec_near_zero_and_near_a_half_turn(rotations):
@@ -165,4 +197,6 @@ def test_chord_newton_is_the_per_pose_one_to_the_bit(robot, monkeypatch, far_see
         assert comp.position_residual.tobytes() == pe.tobytes()
         assert comp.rotation_residual.tobytes() == re.tobytes()
         for dev, Tr in zip(comp.deviations, (T_seed, T_last)):
-            assert dev.vector.tobytes() == (Tr[:, :3, 3] - T[:, :3, 3]).tobytes()
+            got = (dev.vector, dev.norm, dev.normal, dev.tangential, dev.angle_deg)
+            for a, b in zip(got, per_pose_deviation(T, Tr, axes)):
+                assert a.tobytes() == np.ascontiguousarray(b).tobytes()

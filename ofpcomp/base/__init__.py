@@ -38,6 +38,7 @@ __getattr__, __dir__, __all__ = exports(__name__, {
     "rot_y": "_transforms",
     "rot_z": "_transforms",
     "rotation_angle": "_transforms",
+    "rotation_angle_rows": "_transforms",
     "rotation_vector": "_transforms",
     "rotation_error_rows": "_transforms",
     "rotation_vector_error": "_transforms",

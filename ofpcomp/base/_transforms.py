@@ -158,15 +158,24 @@ def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
     """Angle in radians of the rotation taking ``R_a`` to ``R_b``; (..., 3, 3) -> (...).
 
     Computed from the skew part and the trace together (atan2), so it is accurate for angles near
-    zero as well as near pi.
+    zero as well as near pi: :func:`rotation_angle_rows` on views of the matrices.
     """
-    R = np.einsum("...ji,...jk->...ik", R_a, R_b)
-    tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
-    sk = np.stack(
-        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
-        axis=-1,
-    )
-    return np.arctan2(0.5 * np.linalg.norm(sk, axis=-1), 0.5 * (tr - 1.0))
+    Ra, Rb = np.broadcast_arrays(np.asarray(R_a, float), np.asarray(R_b, float))
+    out = rotation_angle_rows(np.moveaxis(Ra, (-2, -1), (0, 1)), np.moveaxis(Rb, (-2, -1), (0, 1)))
+    return out if out.ndim else out[()]
+
+
+def rotation_angle_rows(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
+    """:func:`rotation_angle` component-major: (3, 3, ...) rotations indexed [row, column, ...]
+    -> (...) radians. The entries of ``R = R_a.T @ R_b`` are summed in the order numpy's einsum
+    of the (..., 3, 3) product sums them, so both layouts give the same bytes
+    (tests/test_component_major.py)."""
+    A, B = R_a, R_b
+    R = [[(A[0, i] * B[0, k] + A[1, i] * B[1, k]) + A[2, i] * B[2, k] for k in range(3)]
+         for i in range(3)]
+    tr = (R[0][0] + R[1][1]) + R[2][2]
+    s0, s1, s2 = R[2][1] - R[1][2], R[0][2] - R[2][0], R[1][0] - R[0][1]
+    return np.arctan2(0.5 * np.sqrt((s0 * s0 + s1 * s1) + s2 * s2), 0.5 * (tr - 1.0))
 
 
 def rotation_vector_error(R_target: np.ndarray, R_actual: np.ndarray) -> np.ndarray:

@@ -41,9 +41,9 @@ from ofpcomp.model import RobotModel
 from ofpcomp.model import JointCompliance, unload
 from ofpcomp.paths import RAPID, ToolPath
 from ofpcomp.base import DEG, POLICY, chunks, rotation_angle
-from ofpcomp.model import pose_error_rows, poses_from_rows
+from ofpcomp.model import pose_error_rows
 from ofpcomp.compensation._de import de_offsets
-from ofpcomp.compensation._deviation import Deviation, deviation
+from ofpcomp.compensation._deviation import Deviation, deviation, deviation_rows
 
 #: issue kinds that stop a program from being written unless explicitly allowed
 BLOCKING = ("unreachable", "limit", "jump", "residual", "singular", "speed")
@@ -807,14 +807,15 @@ def _chord_newton(robot, base_T_tcp, q0, identified, tol_mm=POLICY.compensate_to
         q[sl], pe[sl], re[sl], it[sl], rows = _chord_newton_chunk(
             chain, robot, base_T_tcp[sl], q0[sl], identified, tol_mm, tol_rad, max_chord)
         if seen is not None:
-            for out, E in zip(seen, rows):
-                out.put(sl, deviation(base_T_tcp[sl], poses_from_rows(E), axes[sl]))
+            target = rows[0]
+            for out, E in zip(seen, rows[1:]):
+                out.put(sl, deviation_rows(target, E, axes[sl]))
     return q, pe, re, it, seen
 
 
 def _chord_newton_chunk(chain, robot, base_T_tcp, q0, identified, tol_mm, tol_rad, max_chord):
     """:func:`_chord_newton` of one chunk of points (the same arguments, ``chain`` built); also
-    returns the rows (3, 4, m) of the poses at the seed and at the solution.
+    returns the rows (3, 4, m) of the targets and of the poses at the seed and at the solution.
 
     The targets, poses and errors are held component-major (rows ``[R | p]`` (3, 4, m), errors
     (6, m), :func:`ofpcomp.model.pose_error_rows`): every step is whole-array operations over
@@ -833,42 +834,42 @@ def _chord_newton_chunk(chain, robot, base_T_tcp, q0, identified, tol_mm, tol_ra
     it = np.zeros(n, int)
     pe, re = np.full(n, np.inf), np.full(n, np.inf)
     active = np.arange(n)
-    every = True  # active holds every point, in order: no gathers
+    at = slice(None)  # the points still stepping: all of them (views, no gathers) or ``active``
     cost = np.full(n, np.inf)
     steps = max_chord if Jinv is not None else 0
     for k in range(steps + 1):
         if k:
-            E = chain.fk(q if every else q[active], component_major=True)
-            E_last[..., active] = E
-        e = pose_error_rows(target if every else target[..., active], E)  # (6, a)
+            E = chain.fk(q[at], component_major=True)
+            E_last[..., at] = E
+        e = pose_error_rows(target[..., at], E)  # (6, a)
         p_err = np.sqrt((e[0] * e[0] + e[1] * e[1]) + e[2] * e[2])
         r_err = np.sqrt((e[3] * e[3] + e[4] * e[4]) + e[5] * e[5])
-        pe[active], re[active] = p_err, r_err
+        pe[at], re[at] = p_err, r_err
         c = p_err + ROT_SCALE_MM * r_err
         # a chord step that did not shrink the error (far from the solution, unreachable):
         # back to the seed, full Newton/LM takes over
-        worse = ~(c < 0.5 * cost[active])
+        worse = ~(c < 0.5 * cost[at])
         if k and worse.any():
             q[active[worse]] = q0[active[worse]]
             E_last[..., active[worse]] = E_seed[..., active[worse]]
-        cost[active] = c
+        cost[at] = c
         settled = (p_err <= tol_mm) & (r_err <= tol_rad)
         go_on = ~settled & ~(worse & (k > 0))
         if k == steps or not go_on.any():
             break
         if not go_on.all():
-            active, e, every = active[go_on], e[:, go_on], False
+            active, e = active[go_on], e[:, go_on]
+            at = active
         # (a, 6) C-ordered errors and inverses: the einsum of the per-pose layout, same bytes
-        q[active] += np.einsum("nij,nj->ni", Jinv if every else Jinv[active],
-                               np.ascontiguousarray(e.T))
-        it[active] += 1
+        q[at] += np.einsum("nij,nj->ni", Jinv[at], np.ascontiguousarray(e.T))
+        it[at] += 1
     todo = np.flatnonzero(~((pe <= tol_mm) & (re <= tol_rad)))
     if len(todo):  # what the chord steps did not settle: full Newton / LM from there
         res = refine(robot, base_T_tcp[todo], q[todo], identified, tol_mm=tol_mm, tol_rad=tol_rad)
         q[todo], pe[todo], re[todo] = res.q, res.position_error, res.rotation_error
         it[todo] += res.iterations
         E_last[..., todo] = chain.fk(q[todo], component_major=True)
-    return q, pe, re, it, (E_seed, E_last)
+    return q, pe, re, it, (target, E_seed, E_last)
 
 
 def compensate_joints(robot: RobotModel, base_T_tcp: np.ndarray, q_nominal: np.ndarray,

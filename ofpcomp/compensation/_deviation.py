@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ofpcomp.base import chunks, rotation_angle
+from ofpcomp.base import chunks, rotation_angle, rotation_angle_rows
 
 
 @dataclass
@@ -115,10 +115,24 @@ def deviation(T_target: np.ndarray, T_reached: np.ndarray, axes: np.ndarray | No
     """
     d = T_reached[:, :3, 3] - T_target[:, :3, 3]
     ax = -T_target[:, :3, 2] if axes is None else np.asarray(axes, float)
+    return _split(d, ax, rotation_angle(T_target[:, :3, :3], T_reached[:, :3, :3]))
+
+
+def deviation_rows(target_rows: np.ndarray, reached_rows: np.ndarray,
+                   axes: np.ndarray) -> Deviation:
+    """:func:`deviation` of poses given as their rows ``[R | p]`` (3, 4, n) (the compensation's
+    chord steps hold them so), with the (n, 3) tool axes; the same bytes."""
+    d = np.ascontiguousarray((reached_rows[:, 3] - target_rows[:, 3]).T)
+    return _split(d, np.asarray(axes, float),
+                  rotation_angle_rows(target_rows[:, :3], reached_rows[:, :3]))
+
+
+def _split(d: np.ndarray, ax: np.ndarray, angle: np.ndarray) -> Deviation:
+    """The :class:`Deviation` of position deviations ``d`` (n, 3) along and across the tool
+    axes ``ax`` (n, 3), with the orientation errors ``angle`` (n,) rad."""
     normal = np.einsum("ij,ij->i", d, ax)
     tang = np.linalg.norm(d - normal[:, None] * ax, axis=1)
-    ang = np.rad2deg(rotation_angle(T_target[:, :3, :3], T_reached[:, :3, :3]))
-    return Deviation(d, np.linalg.norm(d, axis=1), normal, tang, ang)
+    return Deviation(d, np.linalg.norm(d, axis=1), normal, tang, np.rad2deg(angle))
 
 
 def fk_deviation(chain, q_reached: np.ndarray, target: np.ndarray,

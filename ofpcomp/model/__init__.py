@@ -59,7 +59,6 @@ __getattr__, __dir__, __all__ = exports(__name__, {
     "parse_stiffness": "_compliance",
     "pose_error": "_kinematics",
     "pose_error_rows": "_kinematics",
-    "poses_from_rows": "_kinematics",
     "predictor": "_compliance",
     "refine": "_ik",
     "singularity_distance": "_ik",

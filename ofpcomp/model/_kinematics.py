@@ -167,8 +167,7 @@ class Chain:
 
     def fk(self, q: np.ndarray, component_major: bool = False) -> np.ndarray:
         """Tool poses ``meas_T_tool``: (n, 6) model joints (rad) -> (n, 4, 4), or with
-        ``component_major`` their rows ``[R | p]`` (3, 4, n) (:func:`poses_from_rows` turns them
-        into the poses)."""
+        ``component_major`` their rows ``[R | p]`` (3, 4, n)."""
         return self._stream(_check_joints(q), (), 0, component_major=component_major)[0]
 
     def points(self, q: np.ndarray, offsets: np.ndarray) -> np.ndarray:
@@ -626,15 +625,6 @@ def compliant_fk(robot: RobotModel, geometry, compliance, q: np.ndarray) -> np.n
     """
     q = np.atleast_2d(np.asarray(q, float))
     return Chain(robot, geometry).fk(q if compliance is None else compliance.loaded(robot, q))
-
-
-def poses_from_rows(rows: np.ndarray) -> np.ndarray:
-    """(n, 4, 4) poses of their rows ``[R | p]`` (3, 4, n) (:meth:`Chain.fk` with
-    ``component_major``)."""
-    T = np.empty((rows.shape[-1], 4, 4))
-    T[:, :3, :] = rows.transpose(2, 0, 1)
-    T[:, 3, :] = (0.0, 0.0, 0.0, 1.0)
-    return T
 
 
 def pose_error(T_target: np.ndarray, T_actual: np.ndarray) -> np.ndarray:
