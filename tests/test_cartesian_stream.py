@@ -156,3 +156,49 @@ def test_ik_config_takes_windows_by_rows():
     b = ik_config(robot, T, branch_index(robot, q), _Rows(W))
     assert np.array_equal(a.joints_deg, b.joints_deg) and np.array_equal(a.code, b.code)
     assert a.ok.all()
+
+
+@pytest.mark.parametrize("chunk", [10**9, 7])
+@pytest.mark.parametrize("cell_name", [None, "kuka_kr120r2500pro", "abb_irb6640_185_280"])
+def test_cartesian_targets_in_chunks_are_the_whole_path_targets(monkeypatch, cell_name, chunk):
+    """The poses and branches from one forward pass per chunk (its link frames label the
+    branches): the bits of the whole-path ``inv(base_T_user) @ FK(q) @ flange_T_tcp`` and
+    ``branch_index``, and the speeds from them."""
+    from ofpcomp.base import invert
+    from ofpcomp.compensation import cartesian_targets, program_speeds
+    from ofpcomp.compensation._cartesian import programmed_speeds
+    from ofpcomp.model import branch_index
+    job = _job(cell_name)
+    robot, cell, q = job.robot, job.cell, job.compensation.q
+    feed = program_speeds(job.path, cell)
+    T = invert(cell.base_T_user)[None] @ Chain(robot).fk(q) @ cell.flange_T_tcp[None]
+    monkeypatch.setattr(chunking, "CHUNK_POINTS", chunk)
+    tg = cartesian_targets(job, feed, cell.max_tcp_speed_mm_s)
+    assert np.array_equal(tg.user_T_tcp, T)
+    assert np.array_equal(tg.branch, branch_index(robot, q)) and tg.branch.dtype == np.int64
+    assert np.array_equal(tg.speed_mm_s, programmed_speeds(
+        feed, T[:, :3, 3], job.base_T_tcp[:, :3, 3], job.path.is_rapid))
+
+
+def test_streamed_speed_refusal_is_check_speeds(monkeypatch):
+    """Moves off the feed in several chunks, some of them not judged: the streamed proof
+    refuses with check_speed's message on the whole-path ratios (first point, count)."""
+    from ofpcomp.base import SafetyError
+    from ofpcomp.compensation import cartesian_targets, program_speeds, read_back_cartesian
+    from ofpcomp.compensation._cartesian import check_speed
+    job = _job("abb_irb6640_185_280")
+    feed = program_speeds(job.path, job.cell)
+    read = _as_read(job, cartesian_targets(job, feed, job.cell.max_tcp_speed_mm_s))
+    read.speed = read.speed.copy()
+    read.speed[[12, 13, 20, 33]] *= 1.03
+    judged = np.ones(len(feed), bool)
+    judged[12] = False
+    ratio = _reference(job, read, feed)[4]
+    ratio[~judged] = np.nan
+    with pytest.raises(SafetyError) as want:
+        check_speed(job, read, ratio, feed, judged)
+    assert "point 14:" in str(want.value) and "3 segments" in str(want.value)
+    monkeypatch.setattr(chunking, "CHUNK_POINTS", 7)
+    with pytest.raises(SafetyError) as got:
+        read_back_cartesian(job, read, feed, judged)
+    assert str(got.value) == str(want.value)

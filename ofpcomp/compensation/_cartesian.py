@@ -39,7 +39,7 @@ import numpy as np
 from ofpcomp.base import InputError, SafetyError, chunks, invert, release_freed_memory
 from ofpcomp.compensation._deviation import Deviation, deviation
 from ofpcomp.compensation._limits import SPEED_UNITS_MM_S, WHOLE_SPEED_UNITS
-from ofpcomp.model import (Chain, ConfigIK, branch_index, ik_config, ik_config_chunks, pose_error,
+from ofpcomp.model import (BRANCH_KINDS, Chain, ConfigIK, branch_index, ik_config, ik_config_chunks, pose_error,
                            refine)
 
 #: mm: theoretical segments shorter than this keep the feed as programmed speed (module docstring)
@@ -122,13 +122,19 @@ def cartesian_targets(job, feed_mm_s: np.ndarray, max_tcp_speed_mm_s: float) -> 
     """
     robot, cell, q = job.robot, job.cell, job.compensation.q
     base_T_user, flange_T_tcp = cell.base_T_user, cell.flange_T_tcp
-    user_T_tcp = invert(base_T_user)[None] @ Chain(robot).fk(q) @ flange_T_tcp[None]
+    user_T_base, nominal = invert(base_T_user)[None], Chain(robot)
+    user_T_tcp, branch = np.empty((len(q), 4, 4)), np.empty(len(q), np.int64)
+    for s in chunks(len(q)):  # one forward pass gives the poses and the branches' link frames
+        T, frames = nominal.frames(q[s], BRANCH_KINDS)
+        user_T_tcp[s] = user_T_base @ T @ flange_T_tcp[None]
+        branch[s] = branch_index(robot, q[s], frames)
+        del T, frames
     rapid = None if job.path.kind is None else np.asarray(job.path.is_rapid, bool)
     p_theo = job.base_T_tcp[:, :3, 3]
     speed = programmed_speeds(feed_mm_s, user_T_tcp[:, :3, 3], p_theo, rapid)
     _refuse_too_fast(job, speed, feed_mm_s, max_tcp_speed_mm_s)
-    return CartesianTargets(user_T_tcp, branch_index(robot, q).astype(np.int64), base_T_user,
-                            flange_T_tcp, np.asarray(feed_mm_s, float), speed)
+    return CartesianTargets(user_T_tcp, branch, base_T_user, flange_T_tcp,
+                            np.asarray(feed_mm_s, float), speed)
 
 
 def linear_move_speeds(job, feed_mm_s: np.ndarray, max_tcp_speed_mm_s: float) -> np.ndarray:
@@ -429,8 +435,8 @@ class _ProofRun:
         if self.keep_float32:
             self.J32 = np.empty((n, 6))
         axes = job.axes_base()
-        speeds, cut = read_speeds_mm_s(read), _cutting(job)
-        v = speeds[0]
+        cut, off = _cutting(job), np.zeros(n, bool)
+        judge = np.ones(n, bool) if judged is None else np.asarray(judged, bool)
         feed = np.asarray(feed_mm_s, float)
         last = None  # the nominal and real TCP of the chunk before's last point
         for s, code_s, J_s, float32 in self._joints(n):
@@ -452,8 +458,9 @@ class _ProofRun:
             L = np.linalg.norm(np.diff(ext, axis=1), axis=2)
             L_prog[len(J_s) - L.shape[1]:], L_real[len(J_s) - L.shape[1]:] = L
             last = p[:, -1:]
-            c = cut[s]
-            ratio[s][c] = v[s][c] * L_real[c] / L_prog[c] / feed[s][c]   # as speed_ratio
+            c, (v, step) = cut[s], _read_speeds(read, s)
+            ratio[s][c] = v[c] * L_real[c] / L_prog[c] / feed[s][c]   # as speed_ratio
+            off[s] = _speed_off(ratio[s], feed[s], v, step, judge[s] & c)  # as check_speed
             if self.chain is not None:
                 self._round(s, q, T_real, J32_s, axes[s])
             del T_real, T_nom, q, J32_s
@@ -468,10 +475,8 @@ class _ProofRun:
             raise SafetyError(f"point {i + 1}: the controller's IK of the written position gives "
                               f"joints {_fmt(J[i])} deg, not the compensated {_fmt(J_comp)} deg "
                               "(another solution or turn)", file=self.where)
-        if judged is not None:
-            ratio[~judged] = np.nan
-        check_speed(job, read, ratio, feed, np.ones(n, bool) if judged is None else judged,
-                    speeds, cut)
+        ratio[~judge] = np.nan
+        _refuse_speed(read, off, ratio, feed)
         return CartesianProof(J, jerr, path, ratio, self.frames)
 
     def _round(self, s: slice, q: np.ndarray, T_real: np.ndarray, J32_s: np.ndarray, axes):
@@ -518,8 +523,7 @@ class _ProofRun:
                 J32[s], nominal.fk(robot.from_controller(np.deg2rad(J[s]))))
 
 
-def check_speed(job, read, ratio: np.ndarray, feed_mm_s: np.ndarray, judged: np.ndarray,
-                speeds: tuple | None = None, cutting: np.ndarray | None = None) -> None:
+def check_speed(job, read, ratio: np.ndarray, feed_mm_s: np.ndarray, judged: np.ndarray) -> None:
     """Refuse a program whose real TCP speed ``ratio`` (n,) (:func:`real_speed_ratio`) is off
     the CAM feed by more than :data:`SPEED_TOLERANCE` on a cutting segment among ``judged``
     (n,) bool (the moves whose programmed speed is a TCP speed on a straight line).
@@ -529,23 +533,31 @@ def check_speed(job, read, ratio: np.ndarray, feed_mm_s: np.ndarray, judged: np.
     a 1 % correction, and the writer names such points in its warnings. The figure reported
     (``speed_error_max``) is the real error, that slack included.
 
-    ``speeds`` (:func:`read_speeds_mm_s` of ``read``) and ``cutting`` (:func:`_cutting` of the
-    job) when the caller has them already.
-
     Raises
     ------
     SafetyError
         Naming the first point off, the speed read back and how many segments are off.
     """
-    cut = judged & (_cutting(job) if cutting is None else cutting)
-    v = ratio * np.asarray(feed_mm_s, float)
-    v_read, step = read_speeds_mm_s(read) if speeds is None else speeds
+    cut = judged & _cutting(job)
+    v_read, step = read_speeds_mm_s(read)
+    _refuse_speed(read, _speed_off(ratio, feed_mm_s, v_read, step, cut), ratio, feed_mm_s)
+
+
+def _speed_off(ratio: np.ndarray, feed_mm_s: np.ndarray, v_read: np.ndarray, step: np.ndarray,
+               cut: np.ndarray) -> np.ndarray:
+    """(m,) bool: the moves among ``cut`` whose speed ratio is off (:func:`check_speed`; any
+    rows, each on its own)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         slack = np.where(step > 0, 0.5 * step / v_read, 0.0)
-    off = cut & ~(np.abs(ratio - 1.0) <= SPEED_TOLERANCE + slack)
+    return cut & ~(np.abs(ratio - 1.0) <= SPEED_TOLERANCE + slack)
+
+
+def _refuse_speed(read, off: np.ndarray, ratio: np.ndarray, feed_mm_s: np.ndarray) -> None:
+    """:func:`check_speed`'s refusal of the moves ``off`` (n,) bool, if any."""
     if off.any():
         i = int(np.flatnonzero(off)[0])
-        got = "no TCP speed" if not np.isfinite(v[i]) else f"{v[i]:.6g} mm/s"
+        v = ratio[i] * float(feed_mm_s[i])
+        got = "no TCP speed" if not np.isfinite(v) else f"{v:.6g} mm/s"
         raise SafetyError(f"point {i + 1}: the real TCP would move at {got} where the CAM feed "
                           f"is {feed_mm_s[i]:.6g} mm/s (speed read back {read.speed[i]:g} "
                           f"{read.speed_unit[i]}; {int(off.sum())} segments beyond "
@@ -559,15 +571,19 @@ def read_speeds_mm_s(read) -> tuple[np.ndarray, np.ndarray]:
     0 where the value has decimals). The units are looked up chunk by chunk (no whole-path
     sorted copy of the unit strings)."""
     n = len(read.speed)
-    factor, step = np.empty(n), np.empty(n)
-    units = np.asarray(read.speed_unit)
+    speed, step = np.empty(n), np.empty(n)
     for s in chunks(n):
-        names, inverse = np.unique(np.asarray(units[s], dtype=str),
-                                   return_inverse=True)
-        f = np.array([SPEED_UNITS_MM_S.get(u, np.nan) for u in names])[inverse].reshape(-1)
-        whole = np.array([u in WHOLE_SPEED_UNITS for u in names], bool)[inverse].reshape(-1)
-        factor[s], step[s] = f, np.where(whole, f, 0.0)
-    return np.asarray(read.speed, float) * factor, step
+        speed[s], step[s] = _read_speeds(read, s)
+    return speed, step
+
+
+def _read_speeds(read, s: slice) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`read_speeds_mm_s` of the rows ``s``."""
+    names, inverse = np.unique(np.asarray(np.asarray(read.speed_unit)[s], dtype=str),
+                               return_inverse=True)
+    f = np.array([SPEED_UNITS_MM_S.get(u, np.nan) for u in names])[inverse].reshape(-1)
+    whole = np.array([u in WHOLE_SPEED_UNITS for u in names], bool)[inverse].reshape(-1)
+    return np.asarray(read.speed[s], float) * f, np.where(whole, f, 0.0)
 
 
 def _cutting(job) -> np.ndarray:

@@ -7,6 +7,7 @@ from ofpcomp._lazy import exports
 __getattr__, __dir__, __all__ = exports(__name__, {
     "BASE_SLICE": "_parameters",
     "BRANCH_LABELS": "_ik",
+    "BRANCH_KINDS": "_ik",
     "Chain": "_kinematics",
     "DEFAULT_STIFFNESS": "_compliance",
     "G": "_compliance",
