@@ -189,14 +189,18 @@ def _pose_text(T: np.ndarray, outer: bool = True) -> list[str]:
     return _parts_text(_pose_parts(T), outer)
 
 
-def _pose_parts(T: np.ndarray) -> np.ndarray:
+def _pose_parts(T: np.ndarray, written: bool = False) -> np.ndarray:
     """(k, 7) ``x, y, z, q1..q4`` of poses (k, 4, 4) (quaternion scalar first), before
-    rounding; each row from its pose alone, chunk by chunk."""
+    rounding (as written, :func:`_written_parts`, when ``written``: the same text, since
+    :func:`~ofpcomp.post._common.fixed_strings` of a written value is its text); each row from
+    its pose alone, chunk by chunk."""
     T = np.asarray(T, dtype=np.float64).reshape(-1, 4, 4)
     out = np.empty((len(T), 7))
     for s in chunks(len(T)):
         out[s, :3] = T[s, :3, 3]
         out[s, 3:] = rotation_to_quaternion(T[s, :3, :3])
+        if written:
+            out[s] = _written_parts(out[s])
     return out
 
 
@@ -291,7 +295,8 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, max_lines: int) -> 
     tool, wobj, frame_decls = _frame_data(spec, name)
     tail = f", {tool}\\WObj:={wobj};\n".replace("%", "%%")
 
-    parts = _pose_parts(spec.user_T_tcp)     # (n, 7) x, y, z, q1..q4: the quaternions once
+    # (n, 7) x, y, z, q1..q4 as written: the quaternions once, the text and the poses of them
+    parts = _pose_parts(spec.user_T_tcp, written=True)
     v_text = _speed_texts(speed)
     kind = np.where(joint, "MoveJ", "MoveL").astype(object)
 
@@ -344,7 +349,7 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, max_lines: int) -> 
                         f"{name}{ROUTINE_SUFFIX}")
     return finish_program(KEY, name, texts, programs=programs, written=q, bounds=bounds,
                           decimals=QUAT_DECIMALS, warnings=warnings,
-                          user_T_tcp=RowArray(_parts_pose, [_written_parts(parts)], (4, 4)),
+                          user_T_tcp=RowArray(_parts_pose, [parts], (4, 4)),
                           branch=branch_of_abb_cfx(cfx),
                           joint_window_deg=RowArray(abb_quadrant_windows,
                                                     [cf.astype(np.int16)], (6, 2)))

@@ -106,7 +106,8 @@ class _Codes:
         at = dict.fromkeys(strings)
         self.table = list(at)
         at = {t: i for i, t in enumerate(self.table)}
-        self.codes = np.fromiter(map(at.__getitem__, strings), np.int32, count=len(strings))
+        self.codes = np.fromiter(map(at.__getitem__, strings),
+                                 np.int16 if len(at) < 2 ** 15 else np.int32, count=len(strings))
 
     def distinct(self, a: int, b: int) -> list[str]:
         """The distinct strings of rows a..b-1."""
@@ -131,19 +132,21 @@ class _ModuleData:
     def __init__(self) -> None:
         self.general: dict[str, tuple[str, str, int]] = {}
         self._lines: _Lines | None = None
-        self._sorted = np.zeros(0, str)            # plain robtarget names, sorted
-        self._order = np.zeros(0, np.int64)        # their rows
+        self._order = np.zeros(0, np.int32)        # the rows of the names, sorted
         self.names = np.zeros(0, str)              # (m,) the names by row
         self.line = np.zeros(0, np.int64)
         self.values = np.zeros((0, 7))
-        self.cf = np.zeros((0, 4), np.int64)
+        self.cf = np.zeros((0, 4), np.int32)
 
     def __setitem__(self, name: str, entry: tuple[str, str, int]) -> None:
         self.general[name] = entry
 
     def _row(self, name: str) -> int:
-        i = int(np.searchsorted(self._sorted, name))
-        return int(self._order[i]) if i < len(self._sorted) and self._sorted[i] == name else -1
+        i = int(np.searchsorted(self.names, name, sorter=self._order))
+        if i >= len(self.names):
+            return -1
+        r = int(self._order[i])
+        return r if self.names[r] == name else -1
 
     def __contains__(self, name: str) -> bool:
         return name in self.general or self._row(name) >= 0
@@ -168,14 +171,14 @@ class _ModuleData:
         row = dict(zip(names, range(len(names))))
         if len(row) != len(names) or not self.general.keys().isdisjoint(names):
             return None
-        self._lines, self.line = lines, targets.index
+        # a long program's modules are all held through the read: their arrays kept small
+        self._lines, self.line = lines, targets.index.astype(np.int32)
         if names:
             self.names = np.array(names)
-            self._order = np.argsort(self.names, kind="stable")
-            self._sorted = self.names[self._order]
+            self._order = np.argsort(self.names, kind="stable").astype(np.int32)
             self.values = np.column_stack([float_column(targets.groups[1 + j])
                                            for j in range(7)])
-            self.cf = np.column_stack([np.fromiter(map(int, targets.groups[8 + j]), np.int64,
+            self.cf = np.column_stack([np.fromiter(map(int, targets.groups[8 + j]), np.int32,
                                                    count=len(names)) for j in range(4)])
         return row
 
@@ -191,12 +194,12 @@ class _PlainMoves:
         self._lines = lines
         if moves is None:
             moves = LineRecords(_MOVE_PLAIN, [])
-        self.index = moves.index
+        self.index = moves.index.astype(np.int32)
         word, target, speed, zone, tool, wobj = moves.groups
         self.movel = np.array(word, dtype=object) == "MoveL"
         row = row or {}
         self.rows = np.fromiter(map(row.get, map(str.upper, target), [-1] * len(target)),
-                                dtype=np.int64, count=len(target))
+                                dtype=np.int32, count=len(target))
         self.speed, self.zone, self.tool, self.wobj = map(_Codes, (speed, zone, tool, wobj))
 
     def statement(self, k: int) -> tuple[int, str]:
@@ -709,7 +712,11 @@ def read(path: str | os.PathLike) -> ReadProgram:
             return False
         if data.assigned and not data.assigned.keys().isdisjoint(mod.data.names[rows].tolist()):
             return False
-        v, cf = mod.data.values[rows], mod.data.cf[rows]
+        r0 = int(rows[0]) if len(rows) else 0
+        if (rows == np.arange(r0, r0 + len(rows))).all():   # the writer's order: views, no copy
+            v, cf = mod.data.values[r0:r0 + len(rows)], mod.data.cf[r0:r0 + len(rows)]
+        else:
+            v, cf = mod.data.values[rows], mod.data.cf[rows]
         w, x, y, z = v[:, 3], v[:, 4], v[:, 5], v[:, 6]
         norm = np.sqrt(w * w + x * x + y * y + z * z)
         if not ((np.abs(v[:, :3]) <= MAX_MM).all() and (np.abs(v[:, 3:]) <= 2.0).all()

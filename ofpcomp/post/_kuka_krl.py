@@ -268,8 +268,11 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, decimals: int,
     fine = ptp | np.r_[ptp[1:], True] | (spec.cnt is None)
 
     abc = pose_to_abc(spec.user_T_tcp)
-    written_abc = np.column_stack([fixed_values(abc[:, :3], MM_DECIMALS),
-                                   fixed_values(abc[:, 3:], decimals)])
+    # the values as written, in place: the text of a written value is its text (fixed_strings
+    # rounds to the same integer), so the text is made of them and no second (n, 6) is held
+    abc[:, :3] = fixed_values(abc[:, :3], MM_DECIMALS)
+    abc[:, 3:] = fixed_values(abc[:, 3:], decimals)
+    written_abc = abc
     cp = np.array(fixed_strings(speed / 1000.0, VEL_DECIMALS), dtype=object)
     pct = np.where(np.arange(n) == 0, spec.approach_speed_pct, spec.joint_speed_pct)
     pct_s = np.array([str(int(v)) for v in (spec.approach_speed_pct, spec.joint_speed_pct)],

@@ -220,10 +220,12 @@ def check_rigid(T, what: str, *, n: int | None = None, single: bool = False) -> 
         raise InputError(f"{what} must be a finite {shape} array of poses, got shape {a.shape}"
                          + ("" if a.shape != shape else " with non-finite values"))
     b = a.reshape(-1, 4, 4)
-    R = b[:, :3, :3]
-    off = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(axis=(1, 2))
-    bad = (off > RIGID_TOL) | (np.abs(np.linalg.det(R) - 1.0) > RIGID_TOL) | (
-        np.abs(b[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > 0)
+    bad = np.empty(len(b), bool)
+    for s in chunks(len(b)):   # a long path's (m, 3, 3) temporaries one chunk's
+        R = b[s, :3, :3]
+        off = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(axis=(1, 2))
+        bad[s] = (off > RIGID_TOL) | (np.abs(np.linalg.det(R) - 1.0) > RIGID_TOL) | (
+            np.abs(b[s, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > 0)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise InputError(f"{what}{'' if single else f' point {i + 1}'} is not a rigid transform "
