@@ -11,7 +11,7 @@ from ofpcomp.compensation import check_program
 from ofpcomp.cli._app import main
 from ofpcomp.model import (G, UNIT, JointCompliance, MassModel, compliant_fk, gravity_torque,
     link_frames, mass_model, unload)
-from ofpcomp.base import InputError
+from ofpcomp.base import InputError, rotation_angle
 from ofpcomp.identify import identify
 from ofpcomp.identify import Points, Problem
 from ofpcomp.model import Chain
@@ -232,6 +232,13 @@ def test_compensation_through_the_compliant_truth(robot, mass):
     assert np.linalg.norm(T[:, :3, 3] - job.base_T_tcp[:, :3, 3], axis=1).max() <= 1e-6
     assert job.compensated.norm.max() <= 1e-6  # the job's own prediction includes the sag
     assert not [i for i in job.issues if i.kind == "residual"]
+    # the residuals re-measured from the fixed point's loaded joints and the deviation's own
+    # distance and angle: the bytes of the compliant model's poses measured on their own
+    c = job.compensation
+    assert np.array_equal(c.position_residual,
+                          np.linalg.norm(T[:, :3, 3] - job.base_T_tcp[:, :3, 3], axis=1))
+    assert np.array_equal(c.rotation_residual,
+                          rotation_angle(T[:, :3, :3], job.base_T_tcp[:, :3, :3]))
     # the same path compensated rigidly misses by the sag
     rigid = compensate_path(robot, path, cell, Calibration(robot.name, paper_truth().dh))
     T_r = compliant_fk(robot, g, jc, rigid.compensation.q)

@@ -967,10 +967,13 @@ def remeasured(comp: Compensation, base_T_tcp: np.ndarray, T, model: str,
     after = None if axes is None else Deviation.empty(n)
     for sl in chunks(n):  # each point as in one whole-path pass
         Tc = T(sl) if callable(T) else T[sl]
-        pe[sl] = np.linalg.norm(Tc[:, :3, 3] - base_T_tcp[sl, :3, 3], axis=1)
         re[sl] = rotation_angle(Tc[:, :3, :3], base_T_tcp[sl, :3, :3])
-        if after is not None:
-            after.put(sl, deviation(base_T_tcp[sl], Tc, axes[sl]))
+        if after is None:
+            pe[sl] = np.linalg.norm(Tc[:, :3, 3] - base_T_tcp[sl, :3, 3], axis=1)
+        else:  # its distance and angle are the residuals' (the same bytes, computed once)
+            dev = deviation(base_T_tcp[sl], Tc, axes[sl], angle=re[sl])
+            after.put(sl, dev)
+            pe[sl] = dev.norm
     tol_mm = kwargs.get("tol_mm") or RESIDUAL_TOLERANCE[comp.solver][0]
     tol_deg = kwargs.get("tol_deg") or RESIDUAL_TOLERANCE[comp.solver][1]
     issues = [i for i in comp.issues if i.kind != "residual"]

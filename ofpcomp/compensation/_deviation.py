@@ -103,7 +103,8 @@ def index_runs(indices: np.ndarray) -> np.ndarray:
     return np.column_stack([indices[np.r_[0, cut + 1]], indices[np.r_[cut, len(indices) - 1]]])
 
 
-def deviation(T_target: np.ndarray, T_reached: np.ndarray, axes: np.ndarray | None = None) -> Deviation:
+def deviation(T_target: np.ndarray, T_reached: np.ndarray, axes: np.ndarray | None = None, *,
+              angle: np.ndarray | None = None) -> Deviation:
     """Deviation of reached poses from targets.
 
     Parameters
@@ -112,10 +113,15 @@ def deviation(T_target: np.ndarray, T_reached: np.ndarray, axes: np.ndarray | No
         (n, 4, 4) poses in one frame.
     axes
         (n, 3) unit tool axes (tip -> spindle) in that frame; default ``-z`` of the targets.
+    angle
+        (n,) rad, the rotation angle between the two when the caller has it
+        (:func:`ofpcomp.base.rotation_angle` of either order: the same bytes).
     """
     d = T_reached[:, :3, 3] - T_target[:, :3, 3]
     ax = -T_target[:, :3, 2] if axes is None else np.asarray(axes, float)
-    return _split(d, ax, rotation_angle(T_target[:, :3, :3], T_reached[:, :3, :3]))
+    if angle is None:
+        angle = rotation_angle(T_target[:, :3, :3], T_reached[:, :3, :3])
+    return _split(d, ax, angle)
 
 
 def deviation_rows(target_rows: np.ndarray, reached_rows: np.ndarray,
