@@ -210,7 +210,29 @@ def test_unload_is_the_converged_fixed_point(robot, mass, rng):
     assert np.abs(q[ok] - ref[ok]).max() <= 1e-14 and np.abs(q[ok] - q_l[ok]).max() > 1e-5
     assert np.array_equal(loaded, jc.loaded(robot, q), equal_nan=True)
     assert np.abs(loaded[ok] - q_l[ok]).max() <= 1e-14 and np.isnan(q[7]).all()
-    assert it <= 4 and np.array_equal(unload(robot, jc, q_l)[0], q, equal_nan=True)
+    assert it <= 3 and np.array_equal(unload(robot, jc, q_l)[0], q, equal_nan=True)
+
+
+def test_deflection_tangent_is_the_derivative(robot, mass, rng):
+    """The torque's derivative along joint directions against central differences of
+    gravity_torque (every joint, a payload off the flange axis), and deflection_tangent's
+    deflection the bytes of deflection."""
+    from ofpcomp.model._compliance import _link_rows, _torque_tangent
+
+    m = mass.with_payload(30.0, [10.0, 20.0, 150.0])
+    q = robot.random_joints(40, rng)
+    v = rng.normal(size=(40, 6))
+    h = 1e-6
+    fd = (gravity_torque(robot, m, q + h * v) - gravity_torque(robot, m, q - h * v)) / (2 * h)
+    an = _torque_tangent(robot, m, _link_rows(robot, q), np.ascontiguousarray(v.T), 0, 6).T
+    assert np.abs(an - fd).max() <= 1e-8 * np.abs(fd).max()
+    jc = JointCompliance.from_stiffness(STIFF, m)
+    d, dd = jc.deflection_tangent(robot, q)
+    assert np.array_equal(d, jc.deflection(robot, q))
+    size = np.linalg.norm(d, axis=1, keepdims=True)  # along the unit direction of dq
+    u = d / size
+    fd = size * (jc.deflection(robot, q + h * u) - jc.deflection(robot, q - h * u)) / (2 * h)
+    assert np.abs(dd - fd).max() <= 1e-8 * np.abs(fd).max() and np.abs(dd).max() > 0
 
 
 def _strip(n=300):

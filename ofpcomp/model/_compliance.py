@@ -166,15 +166,25 @@ def _torque_rows(robot: RobotModel, mass: MassModel, q: np.ndarray, lo: int,
                  hi: int) -> np.ndarray:
     """(hi - lo, n) the torques of joints lo + 1 .. hi (:func:`gravity_torque`'s columns lo..hi-1,
     the same bytes), component-major; the joints beyond ``hi`` only for their moments."""
+    return _torque_of_frames(robot, mass, _link_rows(robot, q), lo, hi)
+
+
+def _link_rows(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """(7, 3, 4, n) rows ``[R | p]`` of DH frames 0..6 of the nominal chain at (n, 6) joints."""
     q = np.atleast_2d(np.asarray(q, float))
     if q.ndim != 2 or q.shape[1] != 6:
         raise ValueError(f"joints must have shape (n, 6), got {q.shape}")
-    F = Chain(robot).frame_rows(q)  # (7, 3, 4, n): [R | p] rows of DH frames 0..6
+    return Chain(robot).frame_rows(q)
+
+
+def _torque_of_frames(robot: RobotModel, mass: MassModel, F: np.ndarray, lo: int,
+                      hi: int) -> np.ndarray:
+    """:func:`_torque_rows` from the link frames' rows F (7, 3, 4, n)."""
     c, m = mass.link_com_mm, mass.link_mass_kg
     fl = robot.flange
     v = fl[:3, :3] @ mass.payload_com_mm + fl[:3, 3]  # payload centre in DH frame 6
     M = np.cumsum(m[::-1])[::-1] + mass.payload_kg  # (6,) mass beyond each joint
-    n = q.shape[0]
+    n = F.shape[-1]
     pay = np.empty((2, n))  # the payload's first moment (x, y), kg mm
     for a in range(2):
         t = F[6, a, 0] * v[0]
@@ -203,6 +213,60 @@ def _torque_rows(robot: RobotModel, mass: MassModel, q: np.ndarray, lo: int,
             t += F[j, 1, 2] * -(lever[0] * -G)
             tau[j - lo] = t * M_PER_MM
     return tau
+
+
+def _torque_tangent(robot: RobotModel, mass: MassModel, F: np.ndarray, v: np.ndarray, lo: int,
+                    hi: int) -> np.ndarray:
+    """(hi - lo, n) the derivative of the torques of joints lo + 1 .. hi along joint directions
+    ``v`` (6, n) (``sum_k d tau_j / d q_k v_k``), from the link frames' rows F (7, 3, 4, n).
+
+    With ``L_j`` the first moment of everything beyond joint j about its origin (kg mm) and
+    ``g = (0, 0, -G)``: turning joint ``k <= j`` turns ``z_j`` and ``L_j`` together (as if
+    gravity turned the other way), ``d tau_j = -z_j . (L_j x (z_k x g))``; turning ``k > j`` turns
+    the masses beyond k only, ``d L_j = z_k x L_k``, ``d tau_j = z_j . ((z_k x L_k) x g)``
+    (tests/test_compliance.py: against central differences of :func:`gravity_torque`).
+    """
+    c, m = mass.link_com_mm, mass.link_mass_kg
+    fl = robot.flange
+    pc = fl[:3, :3] @ mass.payload_com_mm + fl[:3, 3]  # payload centre in DH frame 6
+    M = np.cumsum(m[::-1])[::-1] + mass.payload_kg
+    n = F.shape[-1]
+    run = np.empty((3, n))  # first moment of the links beyond joint j and the payload, kg mm
+    for a in range(3):
+        t = F[6, a, 0] * pc[0]
+        t += F[6, a, 1] * pc[1]
+        t += F[6, a, 2] * pc[2]
+        t += F[6, a, 3]
+        run[a] = mass.payload_kg * t
+    L = np.empty((6, 3, n))  # about each joint's origin
+    for j in range(5, -1, -1):
+        Fj = F[j + 1]
+        for a in range(3):
+            t = Fj[a, 0] * c[j, 0]
+            t += Fj[a, 1] * c[j, 1]
+            t += Fj[a, 2] * c[j, 2]
+            t += Fj[a, 3]
+            t *= m[j]
+            run[a] += t
+            np.subtract(run[a], M[j] * F[j, a, 3], out=L[j, a])
+    Z = F[:6, :, 2]  # (6, 3, n) joint axes
+    w = np.zeros((2, n))  # x, y of sum over k <= j of v_k z_k
+    u = np.zeros((6, 2, n))  # x, y of sum over k > j of v_k z_k x L_k
+    for k in range(5, 0, -1):
+        z, l = Z[k], L[k]
+        u[k - 1, 0] = u[k, 0] + v[k] * (z[1] * l[2] - z[2] * l[1])
+        u[k - 1, 1] = u[k, 1] + v[k] * (z[2] * l[0] - z[0] * l[2])
+    out = np.empty((hi - lo, n))
+    for j in range(hi):
+        z, l = Z[j], L[j]
+        w[0] += v[j] * z[0]
+        w[1] += v[j] * z[1]
+        if j < lo:
+            continue
+        t = l[2] * (z[0] * w[0] + z[1] * w[1]) - z[2] * (l[0] * w[0] + l[1] * w[1])
+        t += z[1] * u[j, 0] - z[0] * u[j, 1]
+        out[j - lo] = (G * M_PER_MM) * t
+    return out
 
 
 # ---- the compliance ------------------------------------------------------------------------------
@@ -253,6 +317,19 @@ class JointCompliance:
         for sl in chunks(len(q), share=6):  # about 1.5 kB of link frames per point
             out[sl, 1:5] = _torque_rows(robot, self.mass, q[sl], 1, 5).T * self.compliance
         return out
+
+    def deflection_tangent(self, robot: RobotModel, q: np.ndarray):
+        """(dq, D dq): the deflection (m, 6) at joints ``q`` (m, 6) - the bytes of
+        :meth:`deflection` - and its derivative along itself, ``D(q) dq`` with ``D = d dq/dq``
+        (m, 6), from one pass of the link frames (one chunk of points: the caller chunks)."""
+        q = np.asarray(q, float)
+        F = _link_rows(robot, q)
+        d = np.zeros(q.shape[:-1] + (6,))
+        d[:, 1:5] = _torque_of_frames(robot, self.mass, F, 1, 5).T * self.compliance
+        dd = np.zeros_like(d)
+        v = np.ascontiguousarray(d.T)  # (6, m)
+        dd[:, 1:5] = _torque_tangent(robot, self.mass, F, v, 1, 5).T * self.compliance
+        return d, dd
 
     def loaded(self, robot: RobotModel, q: np.ndarray) -> np.ndarray:
         """(n, 6) joints the arm takes under gravity when commanded to ``q`` (n, 6)."""
@@ -307,8 +384,12 @@ def unload(robot: RobotModel, compliance: JointCompliance, q_loaded: np.ndarray,
            loaded: bool = False):
     """Commanded joints ``q`` with ``q + dq(q) = q_loaded``, by fixed point ``q <- q_l - dq(q)``.
 
-    The map contracts by ``|c d tau/dq|`` (about 1e-4): three updates reach 1e-15 rad. Each
-    pass evaluates the deflection at the current ``q`` once and gives both its loaded joints
+    The map contracts by ``|D| = |c d tau/dq|`` (about 1e-4). The first pass makes the first
+    two updates at once: ``q_l - dq(q_l - dq(q_l))`` to first order, ``q_l - dq + D dq`` with
+    ``D dq`` the deflection's derivative along itself (:meth:`JointCompliance.
+    deflection_tangent`; the second-order rest is ``|dq''| |dq|^2``, about 1e-12 rad), so
+    a second pass's update is at 1e-15 rad and the third verifies it. Each pass after the first
+    evaluates the deflection at the current ``q`` once and gives both its loaded joints
     ``q + dq(q)`` and the next update; ``q`` is returned when its loaded joints are within
     :data:`FIXED_POINT_TOL` of ``q_loaded`` everywhere (the largest ``|q + dq(q) - q_l|``
     over the path: a whole-path test, so every point gets the same updates however the path
@@ -323,8 +404,9 @@ def unload(robot: RobotModel, compliance: JointCompliance, q_loaded: np.ndarray,
     q_l = np.atleast_2d(np.asarray(q_loaded, float))
     parts = chunks(len(q_l), share=6)  # whole-path arrays: q_l, q, the next q (and q + dq(q))
     q = np.empty_like(q_l)
-    for sl in parts:
-        q[sl] = q_l[sl] - compliance.deflection(robot, q_l[sl])
+    for sl in parts:  # the first two updates from one pass: q_l - dq(q_l - dq) to first order
+        d, dd = compliance.deflection_tangent(robot, q_l[sl])
+        q[sl] = q_l[sl] - d + dd
     q_new = np.empty_like(q_l)
     q_dq = np.empty_like(q_l) if loaded else None
     for it in range(1, MAX_FIXED_POINT + 1):
