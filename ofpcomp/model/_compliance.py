@@ -177,6 +177,16 @@ def _link_rows(robot: RobotModel, q: np.ndarray) -> np.ndarray:
     return Chain(robot).frame_rows(q)
 
 
+def _point_row(Fk: np.ndarray, a: int, p: np.ndarray) -> np.ndarray:
+    """Row ``a`` of ``R p + o`` for a point p (3,) fixed in the frame of rows Fk (3, 4, n):
+    ``R[a, 0] p0 + R[a, 1] p1 + R[a, 2] p2 + o[a]`` in that order, (n,)."""
+    t = Fk[a, 0] * p[0]
+    t += Fk[a, 1] * p[1]
+    t += Fk[a, 2] * p[2]
+    t += Fk[a, 3]
+    return t
+
+
 def _torque_of_frames(robot: RobotModel, mass: MassModel, F: np.ndarray, lo: int,
                       hi: int) -> np.ndarray:
     """:func:`_torque_rows` from the link frames' rows F (7, 3, 4, n)."""
@@ -187,19 +197,12 @@ def _torque_of_frames(robot: RobotModel, mass: MassModel, F: np.ndarray, lo: int
     n = F.shape[-1]
     pay = np.empty((2, n))  # the payload's first moment (x, y), kg mm
     for a in range(2):
-        t = F[6, a, 0] * v[0]
-        t += F[6, a, 1] * v[1]
-        t += F[6, a, 2] * v[2]
-        t += F[6, a, 3]
-        pay[a] = mass.payload_kg * t
+        pay[a] = mass.payload_kg * _point_row(F[6], a, v)
     run, lever, tau = np.empty((2, n)), np.empty((2, n)), np.empty((hi - lo, n))
     for j in range(5, lo - 1, -1):  # link j + 1 (DH frame j + 1); joint j + 1 turns about z_j
         Fj = F[j + 1]
         for a in range(2):
-            s = Fj[a, 0] * c[j, 0]  # the centre of mass of link j + 1, R c + p
-            s += Fj[a, 1] * c[j, 1]
-            s += Fj[a, 2] * c[j, 2]
-            s = Fj[a, 3] + s
+            s = _point_row(Fj, a, c[j])  # the centre of mass of link j + 1, R c + p
             s *= m[j]
             if j == 5:
                 run[a] = s
@@ -233,19 +236,12 @@ def _torque_tangent(robot: RobotModel, mass: MassModel, F: np.ndarray, v: np.nda
     n = F.shape[-1]
     run = np.empty((3, n))  # first moment of the links beyond joint j and the payload, kg mm
     for a in range(3):
-        t = F[6, a, 0] * pc[0]
-        t += F[6, a, 1] * pc[1]
-        t += F[6, a, 2] * pc[2]
-        t += F[6, a, 3]
-        run[a] = mass.payload_kg * t
+        run[a] = mass.payload_kg * _point_row(F[6], a, pc)
     L = np.empty((6, 3, n))  # about each joint's origin
     for j in range(5, -1, -1):
         Fj = F[j + 1]
         for a in range(3):
-            t = Fj[a, 0] * c[j, 0]
-            t += Fj[a, 1] * c[j, 1]
-            t += Fj[a, 2] * c[j, 2]
-            t += Fj[a, 3]
+            t = _point_row(Fj, a, c[j])
             t *= m[j]
             run[a] += t
             np.subtract(run[a], M[j] * F[j, a, 3], out=L[j, a])
