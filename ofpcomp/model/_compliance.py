@@ -384,7 +384,9 @@ def unload(robot: RobotModel, compliance: JointCompliance, q_loaded: np.ndarray,
     two updates at once: ``q_l - dq(q_l - dq(q_l))`` to first order, ``q_l - dq + D dq`` with
     ``D dq`` the deflection's derivative along itself (:meth:`JointCompliance.
     deflection_tangent`; the second-order rest is ``|dq''| |dq|^2``, about 1e-12 rad), so
-    a second pass's update is at 1e-15 rad and the third verifies it. Each pass after the first
+    a second pass's update is at 1e-15 rad and the third verifies it (a joint-error model
+    without that derivative - joint harmonics, alone or with the compliance - starts with the
+    plain update ``q_l - dq(q_l)``). Each pass after the first
     evaluates the deflection at the current ``q`` once and gives both its loaded joints
     ``q + dq(q)`` and the next update; ``q`` is returned when its loaded joints are within
     :data:`FIXED_POINT_TOL` of ``q_loaded`` everywhere (the largest ``|q + dq(q) - q_l|``
@@ -400,9 +402,13 @@ def unload(robot: RobotModel, compliance: JointCompliance, q_loaded: np.ndarray,
     q_l = np.atleast_2d(np.asarray(q_loaded, float))
     parts = chunks(len(q_l), share=6)  # whole-path arrays: q_l, q, the next q (and q + dq(q))
     q = np.empty_like(q_l)
+    tangent = getattr(compliance, "deflection_tangent", None)  # joint harmonics: plain updates
     for sl in parts:  # the first two updates from one pass: q_l - dq(q_l - dq) to first order
-        d, dd = compliance.deflection_tangent(robot, q_l[sl])
-        q[sl] = q_l[sl] - d + dd
+        if tangent is None:
+            q[sl] = q_l[sl] - compliance.deflection(robot, q_l[sl])
+        else:
+            d, dd = tangent(robot, q_l[sl])
+            q[sl] = q_l[sl] - d + dd
     q_new = np.empty_like(q_l)
     q_dq = np.empty_like(q_l) if loaded else None
     for it in range(1, MAX_FIXED_POINT + 1):
