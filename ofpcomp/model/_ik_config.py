@@ -277,8 +277,9 @@ class _Unwrap:
 class _Candidates:
     """The whole-turn candidates of a chunk of controller joints ``Jw`` (m, 6) rad, wrapped
     where turns are free: ``cand`` (m, 6, K) rad, ``in_win`` / ``in_lim`` (m, 6, K) bool inside
-    the windows ``W`` (m, 6, 2) deg (None: free) and the limits, ``fixed`` (m, 6) bool the axes a
-    window constrains, ``pinned`` (m, 6) bool those left exactly one turn."""
+    the windows ``W`` (m, 6, 2) deg (None: free) and the limits, ``usable`` both, ``fixed``
+    (m, 6) bool the axes a window constrains, ``pinned`` (m, 6) bool those left exactly one
+    turn."""
 
     def __init__(self, robot: RobotModel, turn: np.ndarray, Jw: np.ndarray, W, margin: float):
         self.cand = Jw[..., None] + 2 * np.pi * np.where(turn[:, None], TURNS, 0)[None]
@@ -292,7 +293,8 @@ class _Candidates:
             self.fixed = np.isfinite(W).any(axis=2)
         self.in_lim = ((self.cand >= (robot.lower + margin)[:, None])
                        & (self.cand <= (robot.upper - margin)[:, None]))
-        self.pinned = self.fixed & ((self.in_win & self.in_lim).sum(axis=2) == 1)
+        self.usable = self.in_win & self.in_lim   # (m, 6, K) in the window and the limits
+        self.pinned = self.fixed & (np.count_nonzero(self.usable, axis=2) == 1)
 
 
 def ik_config(robot: RobotModel, base_T_flange: np.ndarray, branch, window_deg=None, *,
@@ -434,7 +436,7 @@ class _Turns:
             self.k = (np.zeros(6) if self.start is None
                       else np.round((self.start - u[0]) / (2 * np.pi)))
         c = _Candidates(self.robot, turn, Jw, W, self.margin)
-        Jpin = np.take_along_axis(c.cand, np.argmax(c.in_win & c.in_lim, axis=2)[..., None],
+        Jpin = np.take_along_axis(c.cand, np.argmax(c.usable, axis=2)[..., None],
                                   2)[..., 0]
         k_pin = np.where(c.pinned, np.round((Jpin - u) / (2 * np.pi)), np.nan)
         # the turn of the last pinned point, carried from chunk to chunk
