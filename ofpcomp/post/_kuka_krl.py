@@ -273,7 +273,9 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, decimals: int,
     abc[:, :3] = fixed_values(abc[:, :3], MM_DECIMALS)
     abc[:, 3:] = fixed_values(abc[:, 3:], decimals)
     written_abc = abc
-    cp = np.array(fixed_strings(speed / 1000.0, VEL_DECIMALS), dtype=object)
+    # the $VEL.CP text of every point, made once per distinct speed (a long path has few)
+    distinct, inverse = np.unique(speed / 1000.0, return_inverse=True)
+    cp = np.array(fixed_strings(distinct, VEL_DECIMALS), dtype=object)[inverse.ravel()]
     pct = np.where(np.arange(n) == 0, spec.approach_speed_pct, spec.joint_speed_pct)
     pct_s = np.array([str(int(v)) for v in (spec.approach_speed_pct, spec.joint_speed_pct)],
                      dtype=object)[(np.arange(n) > 0).astype(int)]
