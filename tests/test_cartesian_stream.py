@@ -202,3 +202,23 @@ def test_streamed_speed_refusal_is_check_speeds(monkeypatch):
     with pytest.raises(SafetyError) as got:
         read_back_cartesian(job, read, feed, judged)
     assert str(got.value) == str(want.value)
+
+
+@pytest.mark.parametrize("n", [40, 3 * 8192 + 5, 100003])
+def test_tool_axes_by_chunks_are_the_whole_paths(n):
+    """``CompensationJob.axes_base(s)`` of the proof's chunks (at most 8192 points, starting
+    where the forward kinematics starts its own): the rows of the whole-path product to the
+    bit, a ragged last chunk included."""
+    from types import SimpleNamespace
+    from ofpcomp.base import chunks, xyzwpr_to_matrix
+    from ofpcomp.compensation import CompensationJob
+    from ofpcomp.compensation._cartesian import PROOF_POINTS
+    rng = np.random.default_rng(n)
+    axes = rng.normal(size=(n, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    job = SimpleNamespace(path=SimpleNamespace(axes=axes), cell=SimpleNamespace(
+        base_T_user=xyzwpr_to_matrix(np.array([800.0, -150.0, 300.0, 3.0, -2.0, 25.0]),
+                                     degrees=True)))
+    whole = CompensationJob.axes_base(job)
+    got = np.concatenate([CompensationJob.axes_base(job, s) for s in chunks(n, most=PROOF_POINTS)])
+    assert np.array_equal(got, whole)

@@ -434,7 +434,6 @@ class _ProofRun:
             self.rounding, self.rounding32 = Deviation.empty(n), Deviation.empty(n)
         if self.keep_float32:
             self.J32 = np.empty((n, 6))
-        axes = job.axes_base()
         cut, off = _cutting(job), np.zeros(n, bool)
         judge = np.ones(n, bool) if judged is None else np.asarray(judged, bool)
         feed = np.asarray(feed_mm_s, float)
@@ -450,7 +449,8 @@ class _ProofRun:
                 axis=1)
             q = robot.from_controller(np.deg2rad(J_s))
             T_real = self.fk_real(q)
-            path.put(s, deviation(job.base_T_tcp[s], T_real, axes[s]))
+            axes = job.axes_base(s)   # no whole-path (n, 3) copy
+            path.put(s, deviation(job.base_T_tcp[s], T_real, axes))
             # the segments' lengths (segment_lengths), the chunk before's last point carried
             p = np.stack([(T_nom @ self.flange_T_tcp)[:, :3, 3], T_real[:, :3, 3]])
             ext = p if last is None else np.concatenate([last, p], axis=1)
@@ -462,8 +462,8 @@ class _ProofRun:
             ratio[s][c] = v[c] * L_real[c] / L_prog[c] / feed[s][c]   # as speed_ratio
             off[s] = _speed_off(ratio[s], feed[s], v, step, judge[s] & c)  # as check_speed
             if self.chain is not None:
-                self._round(s, q, T_real, J32_s, axes[s])
-            del T_real, T_nom, q, J32_s
+                self._round(s, q, T_real, J32_s, axes)
+            del T_real, T_nom, q, J32_s, axes
         release_freed_memory()  # the chunks' temporaries (ofpcomp.base.release_freed_memory)
         if (code != 0).any():
             raise SafetyError("the controller's IK of the written positions in their written "

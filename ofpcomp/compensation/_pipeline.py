@@ -110,9 +110,11 @@ class CompensationJob:
         """(n, 6) compensated joints in controller convention, degrees."""
         return np.rad2deg(self.robot.to_controller(self.compensation.q))
 
-    def axes_base(self) -> np.ndarray:
-        """(n, 3) tool axes in the robot base frame."""
-        return self.path.axes @ self.cell.base_T_user[:3, :3].T
+    def axes_base(self, rows: slice = slice(None)) -> np.ndarray:
+        """(n, 3) tool axes in the robot base frame; ``rows``: of those points only (m, 3) - a
+        chunk of :func:`ofpcomp.base.chunks` gives the rows of the whole to the bit
+        (tests/test_cartesian_stream.py)."""
+        return self.path.axes[rows] @ self.cell.base_T_user[:3, :3].T
 
 
 class UnobservableError(InputError):
