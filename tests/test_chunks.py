@@ -245,6 +245,31 @@ def test_release_freed_memory_finds_glibc_malloc_trim():
         assert chunking._TRIM[0] is not None
 
 
+def test_release_freed_memory_collects_reference_cycles():
+    """A cycle that holds arrays (a reader's walkers, which call each other, hold its modules)
+    is freed by the release even while the collector would not have run yet."""
+    import gc
+    import weakref
+    from ofpcomp.base import release_freed_memory
+
+    class Node:
+        pass
+
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        a, b = Node(), Node()
+        a.other, b.other, a.data = b, a, np.zeros(1000)
+        alive = weakref.ref(a)
+        del a, b
+        assert alive() is not None       # only a collection frees a cycle
+        release_freed_memory()
+        assert alive() is None
+    finally:
+        if was:
+            gc.enable()
+
+
 def test_release_freed_memory_is_a_no_op_without_malloc_trim(monkeypatch):
     """Where the process has no C-library handle (Windows: ``CDLL(None)`` is a TypeError) or no
     ``malloc_trim`` (macOS, musl), the trim is a no-op, not an error."""

@@ -10,6 +10,8 @@ same bytes for any chunk size - ``tests/test_chunks.py`` holds them to that.
 
 from __future__ import annotations
 
+import gc
+
 #: points processed at once by the chunked whole-path stages: about 50,000, which keeps the
 #: largest temporaries (the 8 IK branches of a chunk, the Jacobians of the compensation) near
 #: 100 MB and is large enough that the per-chunk Python overhead is lost in the numpy work.
@@ -51,7 +53,14 @@ def release_freed_memory() -> None:
     1,000,000 points about 300 MB of resident memory that holds nothing (measured on the KRL
     read-back: 630 MB resident for 334 MB of arrays, 370 MB after the trim). The stages that
     make them call this when done (:func:`ofpcomp.compensation.write_checked_program`); it
-    frees nothing that is in use and changes no result."""
+    frees nothing that is in use and changes no result.
+
+    Unreachable reference cycles are collected first (:func:`gc.collect`): the readers' nested
+    routine walkers (``run`` and ``statement`` call each other) are a cycle that holds every
+    module read - its arrays, codes and lines - until the garbage collector's oldest
+    generation runs, which a long read seldom triggers (a 1,000,000-point RAPID read: 286 MB
+    resident after the trim, 165 MB after the collection; ~10 ms)."""
+    gc.collect()
     if not _TRIM:
         import ctypes
         try:  # the process's own symbols: the C library it runs on (Windows: no such handle,
