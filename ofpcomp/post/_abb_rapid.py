@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ofpcomp.base import InputError, chunks
+from ofpcomp.base import InputError, chunks, release_freed_memory
 from ofpcomp.post._program import ProgramSpec, RowArray, WrittenProgram
 from ofpcomp.post._cartesian import (abb_cfx, abb_quadrant_windows, abb_quadrants,
     branch_of_abb_cfx, check_branch_flip, pose_from_parts, quaternion_to_rotation,
@@ -281,7 +281,7 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, max_lines: int) -> 
     """
     n = len(q)
     branch = check_branch_flip(spec.branch, q, "RAPID")
-    cf = abb_quadrants(q)
+    cf = abb_quadrants(q).astype(np.int16)   # -4..3: what the windows of the read-back keep
     cfx = abb_cfx(branch)
     speed = per_point(spec.speed_mm_s, n, "speed_mm_s")
     joint = np.zeros(n, dtype=bool) if spec.rapid is None else np.asarray(spec.rapid, bool).copy()
@@ -298,6 +298,7 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, max_lines: int) -> 
     # (n, 7) x, y, z, q1..q4 as written: the quaternions once, the text and the poses of them
     parts = _pose_parts(spec.user_T_tcp, written=True)
     v_text = _speed_texts(speed)
+    release_freed_memory()  # the conversions' chunk temporaries, before the texts are made
     kind = np.where(joint, "MoveJ", "MoveL").astype(object)
 
     def head(mod: str, main: bool) -> list[str]:
@@ -351,7 +352,6 @@ def _write_cartesian(q: np.ndarray, spec: ProgramSpec, path, max_lines: int) -> 
                           decimals=QUAT_DECIMALS, warnings=warnings,
                           user_T_tcp=RowArray(_parts_pose, [parts], (4, 4)),
                           branch=branch_of_abb_cfx(cfx),
-                          joint_window_deg=RowArray(abb_quadrant_windows,
-                                                    [cf.astype(np.int16)], (6, 2)))
+                          joint_window_deg=RowArray(abb_quadrant_windows, [cf], (6, 2)))
 
 
